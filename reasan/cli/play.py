@@ -1,0 +1,87 @@
+"""reasan-play <scenario>: run shipped (or your) models in CPU MuJoCo and print what they did."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from reasan.cli import user_errors
+from reasan.robots.go2 import go2
+from reasan.errors import ReasanError
+
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+SCENARIOS = ("walk",)
+"""Scenarios available now; the obstacle scenarios arrive with the shield and nav modules."""
+
+
+def default_loco_model() -> Path:
+    path = MODELS_DIR / "loco" / "policy.onnx"
+    if not path.is_file():
+        raise ReasanError(f"no shipped loco model at {path}; pass --policy or train one with reasan-train loco "
+                          f"and export it with reasan-export RUN --out models/loco")
+    return path
+
+
+def print_tour(results, falls: int) -> None:
+    print(f"{'segment':<16}{'command (vx vy wz)':>22}{'measured (vx vy wz)':>24}{'lin err':>10}{'yaw err':>10}")
+    for r in results:
+        cmd = " ".join(f"{v:+.2f}" for v in r.command)
+        vel = " ".join(f"{v:+.2f}" for v in r.mean_velocity)
+        print(f"{r.name:<16}{cmd:>22}{vel:>24}{r.lin_error_m_s:>10.3f}{r.yaw_error_rad_s:>10.3f}")
+    print(f"falls: {falls}")
+
+
+def print_benchmark(summary: dict) -> None:
+    print(f"{'command family':<18}{'segments':>9}{'lin err m/s':>13}{'yaw err rad/s':>15}{'bar':>6}")
+    for name, row in summary["families"].items():
+        print(f"{name:<18}{row['segments']:>9}{row['lin_error_m_s']:>13.3f}{row['yaw_error_rad_s']:>15.3f}"
+              f"{'ok' if row['pass'] else 'MISS':>6}")
+    print(f"falls: {summary['falls_percent']:.1f} % of {summary['episodes']} episodes of {summary['episode_s']:g} s "
+          f"(randomised dynamics, pushes and sensor noise on)")
+
+
+@user_errors
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="reasan-play", description=__doc__)
+    p.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
+    p.add_argument("--policy", type=Path, default=None, help="loco model: .onnx, checkpoint or run folder "
+                                                              "(default models/loco/policy.onnx)")
+    p.add_argument("--eval", action="store_true", help="walk: the randomised tracking benchmark instead of the tour")
+    p.add_argument("--episodes", type=int, default=100, help="--eval: number of 20 s episodes")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--video", type=Path, default=None, help="write an mp4 of the run (tour only)")
+    p.add_argument("--out", type=Path, default=None, help="write the results as JSON")
+    args = p.parse_args(argv)
+    if args.scenario not in SCENARIOS:
+        raise ReasanError(f"unknown scenario {args.scenario!r}; valid scenarios: {', '.join(SCENARIOS)}")
+    from reasan.deploy.policy import load_policy
+    from reasan.eval import walk
+
+    path = args.policy or default_loco_model()
+    if args.eval:
+        policy = load_policy(path, batch=args.episodes)
+        summary = walk.run_benchmark(policy, episodes=args.episodes, seed=args.seed)
+        print_benchmark(summary)
+    else:
+        policy = load_policy(path, batch=1)
+        recorder = None
+        if args.video is not None:
+            from reasan.eval.video import VideoRecorder
+
+            recorder = VideoRecorder(args.video, policy_hz=1.0 / go2.POLICY_DT_S)
+        try:
+            results, falls = walk.run_tour(policy, seed=args.seed, frame_callback=recorder and recorder.capture)
+        finally:
+            if recorder is not None:
+                recorder.close()
+        print_tour(results, falls)
+        summary = {"segments": [vars(r) for r in results], "falls": falls}
+        if recorder is not None:
+            print(f"video: {args.video}")
+    if args.out is not None:
+        args.out.write_text(json.dumps(summary, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

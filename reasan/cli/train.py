@@ -1,0 +1,100 @@
+"""reasan-train <module>: train a task with rsl-rl PPO, resumable, logged to TensorBoard."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+from pathlib import Path
+
+import torch
+
+from reasan import config
+from reasan.cli import user_errors
+from reasan.errors import ReasanError
+from reasan.policies.agent import AgentCfg
+from reasan.tasks.registry import TASKS, get_task
+from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
+
+
+@dataclasses.dataclass
+class TrainCfg:
+    """What --set addresses: env.<field> and agent.<field>."""
+
+    env: object
+    agent: AgentCfg
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="reasan-train", description=__doc__)
+    p.add_argument("task", help=f"one of: {', '.join(TASKS)}")
+    p.add_argument("--device", default=None, help="torch device of the learner (default: cuda if available, else cpu)")
+    p.add_argument("--backend", default=None, help="simulation backend: cpu (default without CUDA)")
+    p.add_argument("--num-envs", type=int, default=None)
+    p.add_argument("--max-iterations", type=int, default=None)
+    p.add_argument("--minutes", type=float, default=None, help="stop after this much wall-clock time (checkpoint saved)")
+    p.add_argument("--resume", type=Path, default=None, help="run folder or checkpoint to continue from")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field, e.g. env.rewards.alive=0.5 or agent.ppo.learning_rate=5e-4")
+    p.add_argument("--run-dir", type=Path, default=None, help="where checkpoints and logs go (default runs/<task>-<time>)")
+    p.add_argument("--list-keys", action="store_true", help="print every --set key with its default and exit")
+    return p
+
+
+def resolve_cfg(args) -> tuple[TrainCfg, Path | None]:
+    task = get_task(args.task)
+    cfg = TrainCfg(env=task.env_cfg(), agent=task.agent_cfg())
+    resume_path = None
+    if args.resume is not None:
+        resume_path = latest_checkpoint(args.resume)
+        infos = load_checkpoint(resume_path)["infos"]
+        if infos["task"] == task.name:  # continue with the run's own config; the CLI overrides still apply
+            cfg = TrainCfg(env=config.from_dict(type(cfg.env), infos["env_cfg"]),
+                           agent=config.from_dict(AgentCfg, infos["agent_cfg"]))
+    config.apply_overrides(cfg, args.overrides)
+    if args.num_envs is not None:
+        cfg.env.num_envs = args.num_envs
+    if args.seed is not None:
+        cfg.env.seed = args.seed
+    if args.backend is not None:
+        cfg.env.backend = args.backend
+    if args.max_iterations is not None:
+        cfg.agent.max_iterations = args.max_iterations
+    return cfg, resume_path
+
+
+@user_errors
+def main(argv=None) -> None:
+    args = build_parser().parse_args(argv)
+    task = get_task(args.task)
+    if args.list_keys:
+        cfg = TrainCfg(env=task.env_cfg(), agent=task.agent_cfg())
+        for key in config.flat_keys(cfg):
+            value = cfg
+            for part in key.split("."):
+                value = getattr(value, part)
+            print(f"{key} = {value!r}")
+        return
+    cfg, resume_path = resolve_cfg(args)
+    device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ReasanError(f"--device {device} but torch sees no CUDA device; use --device cpu")
+    torch.manual_seed(cfg.env.seed)
+    if args.run_dir is not None:
+        run_dir = args.run_dir
+    elif resume_path is not None and args.resume.is_dir():
+        run_dir = args.resume
+    else:
+        run_dir = Path("runs") / f"{task.name}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    env = task.make_env(cfg.env)
+    from reasan.train.runner import Trainer
+
+    trainer = Trainer(task, cfg.env, cfg.agent, env, run_dir, device=device, resume=resume_path)
+    print(f"training {task.name} with {env.num_envs} envs on {env.sim.backend} physics, learner on {device}; "
+          f"logs and checkpoints in {run_dir}")
+    trainer.train(cfg.agent.max_iterations, max_minutes=args.minutes)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,88 @@
+"""Export a trained actor to ONNX (obs, h_in, c_in -> actions, h_out, c_out) with metadata, parity-checked."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import torch
+
+from reasan.deploy.metadata import METADATA_KEY, ROBOT_METADATA
+from reasan.deploy.policy import build_actor
+from reasan.errors import ReasanError
+from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
+
+PARITY_TOLERANCE = 1e-5
+"""Max abs difference allowed between torch and ONNX Runtime over a rollout."""
+
+
+def export_onnx(actor, path: Path, metadata: dict) -> None:
+    """Write the actor's deterministic recurrent step as ONNX with a dynamic batch axis."""
+    wrapper = actor.as_onnx().eval().cpu()
+    batch = {0: "batch"}
+    state = {1: "batch"}
+    with warnings.catch_warnings():  # the TorchScript exporter warns about deprecation and LSTM batch sizes
+        warnings.simplefilter("ignore")
+        torch.onnx.export(
+            wrapper, wrapper.get_dummy_inputs(), str(path), input_names=wrapper.input_names,
+            output_names=wrapper.output_names, opset_version=17, dynamo=False,
+            dynamic_axes={"obs": batch, "h_in": state, "c_in": state, "actions": batch, "h_out": state, "c_out": state},
+        )
+    model = onnx.load(str(path))
+    entry = model.metadata_props.add()
+    entry.key, entry.value = METADATA_KEY, json.dumps(metadata)
+    onnx.save(model, str(path))
+
+
+def rollout_parity(actor, onnx_path: Path, obs_dim: int, steps: int = 50, batch: int = 4, seed: int = 0) -> float:
+    """Max abs difference of actions and hidden states between the torch actor and ONNX Runtime
+    over ``steps`` recurrent steps on random observations."""
+    session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    wrapper = actor.as_onnx().eval().cpu()
+    rng = np.random.default_rng(seed)
+    hidden = np.zeros((wrapper.num_layers, batch, wrapper.hidden_size), np.float32)
+    h_t, c_t = torch.from_numpy(hidden), torch.from_numpy(hidden)
+    h_o, c_o = hidden, hidden
+    worst = 0.0
+    with torch.inference_mode():
+        for _ in range(steps):
+            obs = rng.standard_normal((batch, obs_dim)).astype(np.float32)
+            a_t, h_t, c_t = wrapper(torch.from_numpy(obs), h_t, c_t)
+            a_o, h_o, c_o = session.run(None, {"obs": obs, "h_in": h_o, "c_in": c_o})
+            worst = max(worst, *(float(np.abs(x.numpy() - y).max()) for x, y in ((a_t, a_o), (h_t, h_o), (c_t, c_o))))
+    return worst
+
+
+def export_run(run: Path, out_dir: Path) -> dict:
+    """Export a run's latest (or given) checkpoint to ``out_dir``: policy.onnx, policy.pt (actor weights
+    without optimizer state) and export.json; raise if ONNX and torch disagree."""
+    ckpt_path = latest_checkpoint(run)
+    ckpt = load_checkpoint(ckpt_path)
+    infos = ckpt["infos"]
+    family = infos["family"]
+    if family not in ROBOT_METADATA:
+        raise ReasanError(f"no exporter for task family {family!r}; known: {', '.join(ROBOT_METADATA)}")
+    actor = build_actor(infos, ckpt["actor_state_dict"])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    metadata = {
+        "task": infos["task"], "family": family, "iteration": int(ckpt["iter"]),
+        "total_env_steps": int(infos.get("total_env_steps", 0)), "train_seconds": float(infos.get("train_seconds", 0.0)),
+        "obs_dim": int(infos["obs_dims"]["actor"]), "num_actions": int(infos["num_actions"]),
+        "rnn_hidden_dim": int(infos["agent_cfg"]["model"]["rnn_hidden_dim"]),
+        **ROBOT_METADATA[family](),
+    }
+    onnx_path = out_dir / "policy.onnx"
+    export_onnx(actor, onnx_path, metadata)
+    error = rollout_parity(actor, onnx_path, metadata["obs_dim"])
+    if error > PARITY_TOLERANCE:
+        raise ReasanError(f"ONNX and torch differ by {error:.2e} > {PARITY_TOLERANCE:g} over a 50-step rollout; export rejected")
+    weights = {"actor_state_dict": actor.state_dict(), "iter": int(ckpt["iter"]),
+               "infos": {k: v for k, v in infos.items() if k != "env_state"}}
+    torch.save(weights, out_dir / "policy.pt")
+    summary = {"checkpoint": str(ckpt_path), "parity_max_abs_error": error, **metadata}
+    (out_dir / "export.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary

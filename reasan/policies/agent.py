@@ -1,0 +1,60 @@
+"""PPO agent configs for rsl-rl-lib: recurrent actor-critic (LSTM 256 + MLP 512-256-128, ELU)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class RecurrentModelCfg:
+    rnn_type: str = "lstm"
+    rnn_hidden_dim: int = 256
+    rnn_num_layers: int = 1
+    hidden_dims: tuple[int, ...] = (512, 256, 128)
+    activation: str = "elu"
+    init_std: float = 1.0
+    """Initial action std of the actor's Gaussian (scalar, learnable)."""
+
+
+@dataclass
+class PpoCfg:
+    num_learning_epochs: int = 10
+    num_mini_batches: int = 4
+    clip_param: float = 0.2
+    gamma: float = 0.99
+    lam: float = 0.95
+    value_loss_coef: float = 1.0
+    entropy_coef: float = 0.005
+    learning_rate: float = 1e-3
+    max_grad_norm: float = 1.0
+    use_clipped_value_loss: bool = True
+    schedule: str = "adaptive"
+    desired_kl: float = 0.01
+
+
+@dataclass
+class AgentCfg:
+    num_steps_per_env: int = 24
+    max_iterations: int = 5000
+    save_interval: int = 50
+    model: RecurrentModelCfg = field(default_factory=RecurrentModelCfg)
+    ppo: PpoCfg = field(default_factory=PpoCfg)
+
+    def to_rsl_rl(self) -> dict:
+        """The train_cfg dict that rsl-rl's OnPolicyRunner expects."""
+        m = self.model
+        model = {
+            "class_name": "rsl_rl.models.RNNModel",
+            "hidden_dims": list(m.hidden_dims), "activation": m.activation, "obs_normalization": False,
+            "rnn_type": m.rnn_type, "rnn_hidden_dim": m.rnn_hidden_dim, "rnn_num_layers": m.rnn_num_layers,
+        }
+        actor = dict(model, distribution_cfg={
+            "class_name": "rsl_rl.modules.distribution.GaussianDistribution", "init_std": m.init_std, "std_type": "scalar",
+        })
+        algorithm = {"class_name": "rsl_rl.algorithms.PPO", **vars(self.ppo)}
+        return {
+            "num_steps_per_env": self.num_steps_per_env, "save_interval": self.save_interval,
+            "obs_groups": {"actor": ["actor"], "critic": ["critic"]},
+            "actor": actor, "critic": dict(model), "algorithm": algorithm, "logger": "tensorboard",
+            "check_for_nan": True,
+        }

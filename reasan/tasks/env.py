@@ -1,0 +1,127 @@
+"""The VecEnv adapter over BatchedSim for rsl-rl-lib: step loop, resets, episode logging.
+
+A task subclasses BatchedEnv and fills in the hooks; everything is batched over worlds.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from reasan.sim import BatchedSim
+
+
+class BatchedEnv(VecEnv, abc.ABC):
+    """N parallel episodes of one task on one BatchedSim.
+
+    Subclasses provide ``_apply_actions``, ``_update_state``, ``_reward_terms``, ``_terminations``,
+    ``_reset_envs``, ``_step_events`` and ``_observations``. Rewards are the weighted sum of the
+    terms times the policy step ``step_dt``; per-term episode sums are logged at reset as
+    ``/episode_reward/<term>`` (per second of episode).
+    """
+
+    step_dt: float
+
+    def __init__(self, cfg, sim: BatchedSim, step_dt: float, num_actions: int, seed: int):
+        self.cfg = cfg
+        self.sim = sim
+        self.num_envs = sim.num_worlds
+        self.num_actions = num_actions
+        self.device = sim.device
+        self.step_dt = step_dt
+        self.max_episode_length = int(round(cfg.episode_length_s / step_dt))
+        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        self.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self.unstable_resets = 0
+        self._episode_sums: dict[str, torch.Tensor] = {}
+        self._obs: TensorDict | None = None
+
+    # -- hooks ---------------------------------------------------------------------------------------
+    @abc.abstractmethod
+    def _apply_actions(self, actions: torch.Tensor) -> None:
+        """Turn policy actions (N, num_actions) into targets and step the sim."""
+
+    @abc.abstractmethod
+    def _update_state(self) -> None:
+        """Refresh derived state (frames, contacts, timers) after physics."""
+
+    @abc.abstractmethod
+    def _reward_terms(self) -> dict[str, tuple[float, torch.Tensor]]:
+        """Nonzero-weight terms: name -> (weight, unweighted value (N,))."""
+
+    @abc.abstractmethod
+    def _terminations(self) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """(terminated (N,) bool, reasons name -> (N,) bool) for non-timeout episode ends."""
+
+    @abc.abstractmethod
+    def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float]:
+        """Reset these episodes; return scalars to log (e.g. curriculum)."""
+
+    @abc.abstractmethod
+    def _step_events(self) -> None:
+        """Interval events after resets: command resampling, pushes."""
+
+    @abc.abstractmethod
+    def _observations(self) -> TensorDict:
+        """Observation groups (actor, critic) of the current state."""
+
+    def _combine_rewards(self, terms: dict[str, tuple[float, torch.Tensor]], terminated: torch.Tensor) -> torch.Tensor:
+        """Weighted sum times step_dt; tasks override to clip or add terms after clipping."""
+        total = torch.zeros(self.num_envs, device=self.device)
+        for weight, value in terms.values():
+            total += weight * value * self.step_dt
+        return total
+
+    # -- VecEnv --------------------------------------------------------------------------------------
+    def get_observations(self) -> TensorDict:
+        if self._obs is None:
+            self._obs = self._observations()
+        return self._obs
+
+    def reset(self) -> TensorDict:
+        self._reset_and_log(torch.arange(self.num_envs, device=self.device), {})
+        self._obs = self._observations()
+        return self._obs
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        unstable = self._apply_actions(actions)
+        self.episode_length_buf += 1
+        self._update_state()
+
+        terms = self._reward_terms()
+        terminated, reasons = self._terminations()
+        terminated = terminated & ~unstable
+        time_outs = (self.episode_length_buf >= self.max_episode_length) | unstable
+        reward = torch.nan_to_num(self._combine_rewards(terms, terminated), nan=0.0, posinf=0.0, neginf=0.0)
+        reward[unstable] = 0.0
+        for name, (weight, value) in terms.items():
+            per_step = torch.nan_to_num(weight * value * self.step_dt) * ~unstable
+            self._episode_sums[name] = self._episode_sums.get(name, torch.zeros_like(per_step)) + per_step
+
+        dones = terminated | time_outs
+        log: dict[str, float | torch.Tensor] = {}
+        env_ids = dones.nonzero(as_tuple=False).squeeze(-1)
+        if env_ids.numel() > 0:
+            ended = max(int(env_ids.numel()), 1)
+            for name, flag in reasons.items():
+                log[f"/termination/{name}"] = float((flag & terminated)[env_ids].sum()) / ended
+            log["/termination/time_out"] = float((time_outs & ~unstable)[env_ids].sum()) / ended
+            self._reset_and_log(env_ids, log)
+        if bool(unstable.any()):
+            self.unstable_resets += int(unstable.sum())
+        log["/sim/unstable_resets_total"] = float(self.unstable_resets)
+        self._step_events()
+        self._obs = self._observations()
+        extras = {"time_outs": time_outs, "log": log}
+        return self._obs, reward, dones, extras
+
+    def _reset_and_log(self, env_ids: torch.Tensor, log: dict) -> None:
+        episode_s = (self.episode_length_buf[env_ids].float() * self.step_dt).clamp(min=self.step_dt)
+        for name, sums in self._episode_sums.items():
+            log[f"/episode_reward/{name}"] = float((sums[env_ids] / episode_s).mean())
+            sums[env_ids] = 0.0
+        log.update(self._reset_envs(env_ids))
+        self.episode_length_buf[env_ids] = 0

@@ -1,0 +1,442 @@
+"""Locomotion task: proprioception + velocity command -> 12 joint targets (facts section 2).
+
+Goes beyond the release in one way: commands are omnidirectional, backward v_x included.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+from tensordict import TensorDict
+
+from reasan.geometry import quat_from_yaw, quat_rotate_inverse
+from reasan.robots.go2 import go2
+from reasan.sim import BatchedSim, make_sim
+from reasan.sim.actuator import joint_targets, smooth_action
+from reasan.sim.batched import PdJoints
+from reasan.tasks import rewards as R
+from reasan.tasks.commands import sample_velocity_commands, uniform
+from reasan.tasks.env import BatchedEnv
+
+ACTOR_OBS_LAYOUT = (
+    ("base_ang_vel_b", 3, 0.25),
+    ("projected_gravity", 3, 1.0),
+    ("command_lin_vel_xy", 2, 2.0),
+    ("command_ang_vel_z", 1, 0.25),
+    ("joint_pos_minus_default", 12, 1.0),
+    ("joint_vel", 12, 0.05),
+    ("last_action", 12, 1.0),
+)
+"""Actor observation (45) in the release's order: (name, size, scale)."""
+ACTOR_OBS_DIM = sum(size for _, size, _ in ACTOR_OBS_LAYOUT)
+CRITIC_EXTRA_LAYOUT = (
+    ("base_lin_vel_b", 3, 2.0),
+    ("foot_contact", 4, 1.0),
+    ("applied_torque", 12, 1.0 / go2.TORQUE_LIMIT_NM),
+    ("foot_lin_vel_w", 12, 1.0),
+    ("foot_pos_rel_base_w", 12, 1.0),
+)
+"""Critic = noise-free actor obs + these (88 in all)."""
+CRITIC_OBS_DIM = ACTOR_OBS_DIM + sum(size for _, size, _ in CRITIC_EXTRA_LAYOUT)
+LOCO_COMMAND_SCALE = (2.0, 2.0, 0.25)
+"""Scales of (v_x, v_y, w_z) in the actor observation; upper modules feed commands through them."""
+
+
+@dataclass
+class CommandCfg:
+    lin_vel_x_range_m_s: tuple[float, float] = (-1.0, 2.5)
+    lin_vel_y_range_m_s: tuple[float, float] = (-1.5, 1.5)
+    ang_vel_z_range_rad_s: tuple[float, float] = (-3.0, 3.0)
+    keep_prob: tuple[float, float, float] = (0.8, 0.5, 0.5)
+    """Each component is kept with this probability, else zeroed."""
+    resample_interval_s: tuple[float, float] = (4.0, 4.0)
+    """Commands are resampled after U(a, b) seconds and at reset."""
+
+
+@dataclass
+class DomainRandCfg:
+    enabled: bool = True
+    base_mass_offset_kg: tuple[float, float] = (-1.0, 2.0)
+    base_com_offset_m: tuple[float, float, float] = (0.05, 0.05, 0.02)
+    friction_range: tuple[float, float] = (0.2, 1.25)
+    kp_scale_range: tuple[float, float] = (0.9, 1.1)
+    kd_scale_range: tuple[float, float] = (0.9, 1.1)
+    motor_strength_range: tuple[float, float] = (0.9, 1.1)
+    push_interval_s: float = 5.0
+    push_vel_m_s: float = 1.0
+    external_force_n: float = 1.0
+    external_torque_nm: float = 1.0
+    reset_joint_scale_range: tuple[float, float] = (0.6, 1.4)
+
+
+@dataclass
+class NoiseCfg:
+    """Uniform noise U(-n, n) added to the scaled observation terms."""
+
+    enabled: bool = True
+    ang_vel: float = 0.2
+    gravity: float = 0.05
+    joint_pos: float = 0.01
+    joint_vel: float = 0.75
+
+
+@dataclass
+class RewardWeights:
+    lin_vel_z_l2: float = -2.0
+    ang_vel_xy_l2: float = -0.05
+    flat_orientation_l2: float = -5.0
+    joint_torques_l2: float = -2e-4
+    power: float = -1e-3
+    action_rate_l2: float = -0.01
+    joint_pos_limits: float = -10.0
+    joint_vel_limits: float = -10.0
+    track_lin_vel_xy_exp: float = 2.0
+    track_ang_vel_z_exp: float = 1.0
+    joint_deviation_l2: float = -1.0
+    alive: float = 0.2
+    trot: float = 1.0
+    termination: float = -200.0
+    stand_still: float = 0.0
+    feet_slip: float = -1.0
+    feet_clearance: float = -2.0
+    feet_height: float = -2.0
+    feet_air_time: float = 10.0
+
+
+@dataclass
+class CurriculumCfg:
+    """Distance-walked levels; their mean switches on the gait terms for all envs (the release's switch)."""
+
+    num_levels: int = 10
+    promote_distance_m: float = 4.0
+    demote_distance_m: float = 1.0
+    gait_switch_mean_level: float = 1.0
+    lin_vel_z_factor_after_switch: float = 5.0
+
+
+@dataclass
+class LocoEnvCfg:
+    num_envs: int = 4096
+    seed: int = 0
+    backend: str | None = None
+    num_threads: int = 0
+    """CPU backend threads; 0 = all cores."""
+    episode_length_s: float = 20.0
+    commands: CommandCfg = field(default_factory=CommandCfg)
+    domain_rand: DomainRandCfg = field(default_factory=DomainRandCfg)
+    noise: NoiseCfg = field(default_factory=NoiseCfg)
+    rewards: RewardWeights = field(default_factory=RewardWeights)
+    curriculum: CurriculumCfg = field(default_factory=CurriculumCfg)
+    base_contact_threshold_n: float = 1.0
+    contact_history_substeps: int = 3
+    min_upright_gravity_z: float = 0.25
+    """Terminate when -g_z (the cosine of the tilt) falls below this."""
+    foot_contact_threshold_n: float = 0.5
+    slip_contact_threshold_n: float = 0.05
+    feet_target_height_m: float = 0.15
+    air_time_threshold_s: float = 0.15
+    tracking_sharpness: float = 4.0
+    moving_command_norm: float = 0.01
+    trot_min_command_norm: float = 0.1
+    stand_still_max_command_norm: float = 0.2
+    clip_reward_at_zero: bool = True
+
+
+def loco_stage2_cfg() -> LocoEnvCfg:
+    """The release's second stage: heavier payloads, stronger pushes, w_z +-2, stand-still penalty."""
+    cfg = LocoEnvCfg()
+    cfg.domain_rand.base_mass_offset_kg = (-2.0, 5.0)
+    cfg.domain_rand.push_interval_s = 2.0
+    cfg.domain_rand.push_vel_m_s = 1.5
+    cfg.commands.ang_vel_z_range_rad_s = (-2.0, 2.0)
+    cfg.commands.resample_interval_s = (2.0, 3.0)
+    cfg.rewards.stand_still = -10.0
+    return cfg
+
+
+def go2_pd_joints(model) -> PdJoints:
+    return PdJoints(
+        qpos_index=go2.joint_qpos_indices(model), dof_index=go2.joint_dof_indices(model),
+        actuator_index=go2.actuator_indices(model), torque_limit_nm=go2.TORQUE_LIMIT_NM,
+        velocity_limit_rad_s=go2.VELOCITY_LIMIT_RAD_S,
+    )
+
+
+class LocoEnv(BatchedEnv):
+    """Go2 flat-ground velocity tracking with the release's rewards, randomisation and curriculum."""
+
+    def __init__(self, cfg: LocoEnvCfg, sim: BatchedSim | None = None):
+        model = go2.load_model()
+        sim = sim or make_sim(model, cfg.num_envs, go2_pd_joints(model), backend=cfg.backend, num_threads=cfg.num_threads)
+        super().__init__(cfg, sim, go2.POLICY_DT_S, go2.NUM_JOINTS, cfg.seed)
+        n, dev = self.num_envs, self.device
+        self._init_constants()
+        self.actions = torch.zeros(n, go2.NUM_JOINTS, device=dev)
+        self.prev_actions = torch.zeros_like(self.actions)
+        self.commands = torch.zeros(n, 3, device=dev)
+        self.command_time_left_s = torch.zeros(n, device=dev)
+        self.push_time_left_s = torch.full((n,), cfg.domain_rand.push_interval_s, device=dev)
+        self.air_time_s = torch.zeros(n, 4, device=dev)
+        self.last_air_time_s = torch.zeros(n, 4, device=dev)
+        self.peak_swing_height_m = torch.zeros(n, 4, device=dev)
+        self.first_contact = torch.zeros(n, 4, dtype=torch.bool, device=dev)
+        self.levels = torch.zeros(n, dtype=torch.long, device=dev)
+        self.spawn_xy = torch.zeros(n, 2, device=dev)
+        self.gait_terms_on = False
+        self._randomize_robots()
+        self.reset()
+
+    def _init_constants(self) -> None:
+        dev, sim, model = self.device, self.sim, self.sim.model
+        self.default_joint_pos = torch.tensor(go2.DEFAULT_JOINT_POS_RAD, dtype=torch.float32, device=dev)
+        self.action_scales = torch.tensor(go2.action_scales(), dtype=torch.float32, device=dev)
+        self.soft_limits = torch.tensor(go2.soft_joint_limits_rad(model), dtype=torch.float32, device=dev)
+        self._qpos_idx = torch.as_tensor(sim.joints.qpos_index, device=dev)
+        self._dof_idx = torch.as_tensor(sim.joints.dof_index, device=dev)
+        self._base_body = sim.body_index(go2.BASE_BODY)
+        names = sim.contact_body_names
+        self._base_contact = names.index(go2.BASE_BODY)
+        self._foot_contact = torch.tensor([names.index(b) for b in go2.FOOT_BODIES], device=dev)
+        self._foot_pos_cols = torch.cat([torch.arange(sim.sensor_slice(f"pos_{b}").start, sim.sensor_slice(f"pos_{b}").stop)
+                                         for b in go2.FOOT_BODIES]).to(dev)
+        self._foot_vel_cols = torch.cat([torch.arange(sim.sensor_slice(f"vel_{b}").start, sim.sensor_slice(f"vel_{b}").stop)
+                                         for b in go2.FOOT_BODIES]).to(dev)
+        self._robot_geoms = torch.tensor([g for g in range(model.ngeom) if model.geom_bodyid[g] != 0], device=dev)
+        self._obs_scales = torch.tensor([s for _, size, s in ACTOR_OBS_LAYOUT for _ in range(size)], device=dev)
+        noise = self.cfg.noise
+        per_term = {"base_ang_vel_b": noise.ang_vel, "projected_gravity": noise.gravity,
+                    "joint_pos_minus_default": noise.joint_pos, "joint_vel": noise.joint_vel}
+        self._obs_noise = torch.tensor([per_term.get(name, 0.0) for name, size, _ in ACTOR_OBS_LAYOUT for _ in range(size)],
+                                       device=dev) * float(noise.enabled)
+
+    def _rand(self, low, high, shape) -> torch.Tensor:
+        return uniform(low, high, shape, self.generator, self.device)
+
+    def _randomize_robots(self) -> None:
+        """Start-up randomisation of mass, CoM, friction and PD gains (one draw per world)."""
+        dr, n, sim = self.cfg.domain_rand, self.num_envs, self.sim
+        if not dr.enabled:
+            sim.kp.fill_(go2.KP_NOMINAL)
+            sim.kd.fill_(go2.KD_NOMINAL)
+            return
+        mass = sim.model_field("body_mass")
+        inertia = sim.model_field("body_inertia")
+        ipos = sim.model_field("body_ipos")
+        b = self._base_body
+        nominal = float(sim.model.body_mass[b])
+        new_mass = nominal + self._rand(*dr.base_mass_offset_kg, (n,)).double()
+        inertia[:, b] = torch.from_numpy(sim.model.body_inertia[b]).to(inertia) * (new_mass / nominal)[:, None]
+        mass[:, b] = new_mass
+        com = torch.tensor(dr.base_com_offset_m, device=self.device)
+        ipos[:, b] = torch.from_numpy(sim.model.body_ipos[b]).to(ipos) + (self._rand(-1.0, 1.0, (n, 3)) * com).double()
+        friction = sim.model_field("geom_friction")
+        friction[:, self._robot_geoms, 0] = self._rand(*dr.friction_range, (n, 1)).double()
+        sim.commit_model_fields()
+        j = go2.NUM_JOINTS
+        sim.kp.copy_(go2.KP_NOMINAL * self._rand(*dr.kp_scale_range, (n, j)))
+        sim.kd.copy_(go2.KD_NOMINAL * self._rand(*dr.kd_scale_range, (n, j)))
+        sim.motor_strength.copy_(self._rand(*dr.motor_strength_range, (n, j)))
+
+    # -- step ----------------------------------------------------------------------------------------
+    def _apply_actions(self, actions: torch.Tensor) -> torch.Tensor:
+        self.prev_actions.copy_(self.actions)
+        self.actions.copy_(actions)
+        smoothed = smooth_action(self.actions, self.prev_actions, go2.ACTION_SMOOTHING)
+        targets = joint_targets(smoothed, self.default_joint_pos, self.action_scales)
+        return self.sim.step(targets, go2.DECIMATION, self.cfg.contact_history_substeps)
+
+    def _update_state(self) -> None:
+        self._refresh_kinematics()
+        self._update_feet()
+
+    def _refresh_kinematics(self) -> None:
+        """Frames, joint states, contacts and foot sensors from the sim (no timers advanced)."""
+        sim = self.sim
+        qpos, qvel = sim.qpos.float(), sim.qvel.float()
+        self.base_pos_w = qpos[:, 0:3]
+        self.base_quat_w = qpos[:, 3:7]
+        self.base_lin_vel_b = quat_rotate_inverse(self.base_quat_w, qvel[:, 0:3])
+        self.base_ang_vel_b = qvel[:, 3:6]
+        gravity = torch.tensor([0.0, 0.0, -1.0], device=self.device).expand(self.num_envs, 3)
+        self.projected_gravity = quat_rotate_inverse(self.base_quat_w, gravity)
+        self.joint_pos = qpos[:, self._qpos_idx]
+        self.joint_vel = qvel[:, self._dof_idx]
+        self.torque = sim.applied_torque.float()
+        sensors = sim.sensordata.float()
+        self.foot_pos_w = sensors[:, self._foot_pos_cols].view(-1, 4, 3)
+        self.foot_vel_w = sensors[:, self._foot_vel_cols].view(-1, 4, 3)
+        contact_now = sim.contact_force_max_n.float()
+        foot_force = contact_now[:, self._foot_contact]
+        self.foot_contact = foot_force > self.cfg.foot_contact_threshold_n
+        self.foot_slip_contact = foot_force > self.cfg.slip_contact_threshold_n
+        self.base_contact_force_n = contact_now[:, self._base_contact]
+
+    def _update_feet(self) -> None:
+        """Air-time and swing-height bookkeeping, once per policy step."""
+        in_contact = self.foot_contact
+        self.first_contact = (self.air_time_s > 0.0) & in_contact
+        self.air_time_s += self.step_dt
+        self.last_air_time_s = torch.where(self.first_contact, self.air_time_s, self.last_air_time_s)
+        self.air_time_s = torch.where(in_contact, torch.zeros_like(self.air_time_s), self.air_time_s)
+        self.touchdown_peak_m = self.peak_swing_height_m.clone()
+        swing_height = self.foot_pos_w[..., 2]
+        self.peak_swing_height_m = torch.where(in_contact, torch.zeros_like(swing_height),
+                                               torch.maximum(self.peak_swing_height_m, swing_height))
+
+    def _reward_terms(self) -> dict[str, tuple[float, torch.Tensor]]:
+        cfg, w = self.cfg, self.cfg.rewards
+        command_norm = torch.linalg.vector_norm(self.commands, dim=1)
+        moving = command_norm > cfg.moving_command_norm
+        lin_vel_z_weight = w.lin_vel_z_l2 * (cfg.curriculum.lin_vel_z_factor_after_switch if self.gait_terms_on else 1.0)
+        terms = {
+            "lin_vel_z_l2": (lin_vel_z_weight, lambda: R.lin_vel_z_l2(self.base_lin_vel_b)),
+            "ang_vel_xy_l2": (w.ang_vel_xy_l2, lambda: R.ang_vel_xy_l2(self.base_ang_vel_b)),
+            "flat_orientation_l2": (w.flat_orientation_l2, lambda: R.flat_orientation_l2(self.projected_gravity)),
+            "joint_torques_l2": (w.joint_torques_l2, lambda: R.joint_torques_l2(self.torque)),
+            "power": (w.power, lambda: R.power(self.torque, self.joint_vel)),
+            "action_rate_l2": (w.action_rate_l2, lambda: R.action_rate_l2(self.actions, self.prev_actions)),
+            "joint_pos_limits": (w.joint_pos_limits, lambda: R.joint_pos_limits(self.joint_pos, self.soft_limits)),
+            "joint_vel_limits": (w.joint_vel_limits, lambda: R.joint_vel_limits(self.joint_vel, go2.VELOCITY_LIMIT_RAD_S)),
+            "track_lin_vel_xy_exp": (w.track_lin_vel_xy_exp,
+                                     lambda: R.track_lin_vel_xy_exp(self.commands, self.base_lin_vel_b, cfg.tracking_sharpness)),
+            "track_ang_vel_z_exp": (w.track_ang_vel_z_exp,
+                                    lambda: R.track_ang_vel_z_exp(self.commands, self.base_ang_vel_b, cfg.tracking_sharpness)),
+            "joint_deviation_l2": (w.joint_deviation_l2, lambda: R.joint_deviation_l2(self.joint_pos, self.default_joint_pos)),
+            "alive": (w.alive, lambda: torch.ones(self.num_envs, device=self.device)),
+            "trot": (w.trot, lambda: R.trot(self.foot_contact, self.commands, cfg.trot_min_command_norm)),
+            "stand_still": (w.stand_still, lambda: R.stand_still(self.foot_contact, self.commands, cfg.stand_still_max_command_norm)),
+            "termination": (w.termination, lambda: self._died.float()),
+        }
+        if self.gait_terms_on:
+            terms |= {
+                "feet_slip": (w.feet_slip, lambda: R.feet_slip(self.foot_vel_w, self.foot_slip_contact, moving)),
+                "feet_clearance": (w.feet_clearance,
+                                   lambda: R.feet_clearance(self.foot_pos_w, self.foot_vel_w, cfg.feet_target_height_m)),
+                "feet_height": (w.feet_height, lambda: R.feet_height(self.touchdown_peak_m, self.first_contact,
+                                                                   cfg.feet_target_height_m, moving)),
+                "feet_air_time": (w.feet_air_time, lambda: R.feet_air_time(self.last_air_time_s, self.first_contact,
+                                                                        cfg.air_time_threshold_s, moving)),
+            }
+        self._died = self._compute_died()
+        return {name: (weight, fn()) for name, (weight, fn) in terms.items() if weight != 0.0}
+
+    def _compute_died(self) -> torch.Tensor:
+        base_hit = self.base_contact_force_n > self.cfg.base_contact_threshold_n
+        tipped = -self.projected_gravity[:, 2] < self.cfg.min_upright_gravity_z
+        self._died_reasons = {"base_contact": base_hit, "tilt": tipped}
+        return base_hit | tipped
+
+    def _terminations(self) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        return self._died, self._died_reasons
+
+    def _combine_rewards(self, terms, terminated) -> torch.Tensor:
+        """The release's rule: the sum is clipped at zero, then the termination penalty is added."""
+        total = torch.zeros(self.num_envs, device=self.device)
+        for name, (weight, value) in terms.items():
+            if name != "termination":
+                total += weight * value * self.step_dt
+        if self.cfg.clip_reward_at_zero:
+            total = total.clamp(min=0.0)
+        if "termination" in terms:
+            weight, value = terms["termination"]
+            total += weight * value * self.step_dt
+        return total
+
+    # -- resets and events ---------------------------------------------------------------------------
+    def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float]:
+        cfg, dr, k = self.cfg, self.cfg.domain_rand, int(env_ids.numel())
+        log = self._update_levels(env_ids)
+        sim = self.sim
+        sim.reset(env_ids)
+        qpos = sim.qpos[env_ids]
+        qpos[:, 0:2] = 0.0
+        qpos[:, 2] = go2.BASE_INIT_HEIGHT_M
+        qpos[:, 3:7] = quat_from_yaw(self._rand(-math.pi, math.pi, (k,))).double()
+        scale = self._rand(*dr.reset_joint_scale_range, (k, go2.NUM_JOINTS)) if dr.enabled else 1.0
+        joint_pos = torch.maximum(torch.minimum(self.default_joint_pos * scale, self.soft_limits[:, 1]), self.soft_limits[:, 0])
+        qpos[:, self._qpos_idx] = joint_pos.double()
+        sim.qpos[env_ids] = qpos
+        sim.qvel[env_ids] = 0.0
+        if dr.enabled:
+            wrench = sim.xfrc_applied[env_ids]
+            wrench[:, self._base_body, 0:3] = self._rand(-dr.external_force_n, dr.external_force_n, (k, 3)).double()
+            wrench[:, self._base_body, 3:6] = self._rand(-dr.external_torque_nm, dr.external_torque_nm, (k, 3)).double()
+            sim.xfrc_applied[env_ids] = wrench
+        sim.forward(env_ids)
+        self.spawn_xy[env_ids] = 0.0
+        for buf in (self.actions, self.prev_actions, self.air_time_s, self.last_air_time_s, self.peak_swing_height_m):
+            buf[env_ids] = 0.0
+        self.first_contact[env_ids] = False
+        self._resample_commands(env_ids)
+        self.push_time_left_s[env_ids] = dr.push_interval_s
+        self._refresh_kinematics()
+        return log
+
+    def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float]:
+        cur = self.cfg.curriculum
+        if hasattr(self, "base_pos_w"):
+            walked = torch.linalg.vector_norm(self.base_pos_w[env_ids, :2] - self.spawn_xy[env_ids], dim=1)
+            level = self.levels[env_ids] + (walked > cur.promote_distance_m).long() - (walked < cur.demote_distance_m).long()
+            beyond = level >= cur.num_levels
+            random_level = torch.randint(0, cur.num_levels, level.shape, generator=self.generator, device=self.device)
+            self.levels[env_ids] = torch.where(beyond, random_level, level.clamp(min=0))
+        mean_level = float(self.levels.float().mean())
+        self.gait_terms_on = self.gait_terms_on or mean_level >= cur.gait_switch_mean_level
+        return {"/curriculum/mean_level": mean_level, "/curriculum/gait_terms_on": float(self.gait_terms_on)}
+
+    def _resample_commands(self, env_ids: torch.Tensor) -> None:
+        c = self.cfg.commands
+        ranges = (c.lin_vel_x_range_m_s, c.lin_vel_y_range_m_s, c.ang_vel_z_range_rad_s)
+        self.commands[env_ids] = sample_velocity_commands(int(env_ids.numel()), ranges, c.keep_prob, self.generator, self.device)
+        self.command_time_left_s[env_ids] = self._rand(*c.resample_interval_s, (int(env_ids.numel()),))
+
+    def _step_events(self) -> None:
+        self.command_time_left_s -= self.step_dt
+        due = (self.command_time_left_s <= 0.0).nonzero(as_tuple=False).squeeze(-1)
+        if due.numel() > 0:
+            self._resample_commands(due)
+        dr = self.cfg.domain_rand
+        if not dr.enabled or dr.push_vel_m_s <= 0.0:
+            return
+        self.push_time_left_s -= self.step_dt
+        push = (self.push_time_left_s <= 0.0).nonzero(as_tuple=False).squeeze(-1)
+        if push.numel() > 0:
+            self.sim.qvel[push, 0:2] += self._rand(-dr.push_vel_m_s, dr.push_vel_m_s, (int(push.numel()), 2)).double()
+            self.push_time_left_s[push] = dr.push_interval_s
+
+    def set_commands(self, commands: torch.Tensor) -> TensorDict:
+        """Hold these commands (N, 3) from now on (no resampling); return the refreshed observations."""
+        self.commands[:] = commands.to(self.device)
+        self.command_time_left_s.fill_(float("inf"))
+        self._obs = self._observations()
+        return self._obs
+
+    # -- observations --------------------------------------------------------------------------------
+    def actor_obs_clean(self) -> torch.Tensor:
+        """Noise-free actor observation (N, 45), scaled."""
+        raw = torch.cat([
+            self.base_ang_vel_b, self.projected_gravity, self.commands,
+            self.joint_pos - self.default_joint_pos, self.joint_vel, self.actions,
+        ], dim=1)
+        return raw * self._obs_scales
+
+    def _observations(self) -> TensorDict:
+        clean = self.actor_obs_clean()
+        noise = (2.0 * torch.rand(clean.shape, generator=self.generator, device=self.device) - 1.0) * self._obs_noise
+        foot_rel = self.foot_pos_w - self.base_pos_w[:, None, :]
+        critic = torch.cat([
+            clean, self.base_lin_vel_b * 2.0, self.foot_contact.float(), self.torque / go2.TORQUE_LIMIT_NM,
+            self.foot_vel_w.reshape(self.num_envs, -1), foot_rel.reshape(self.num_envs, -1),
+        ], dim=1)
+        return TensorDict({"actor": clean + noise, "critic": critic}, batch_size=[self.num_envs], device=self.device)
+
+    # -- curriculum state for checkpoints ------------------------------------------------------------
+    def state_dict(self) -> dict:
+        return {"levels": self.levels.cpu(), "gait_terms_on": self.gait_terms_on}
+
+    def load_state_dict(self, state: dict) -> None:
+        if state["levels"].shape == self.levels.shape:
+            self.levels.copy_(state["levels"])
+        self.gait_terms_on = bool(state["gait_terms_on"])

@@ -1,0 +1,55 @@
+"""Task registry: name -> env cfg, agent cfg and env factory; listable from the CLI."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from reasan.errors import ReasanError
+from reasan.policies.agent import AgentCfg
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    name: str
+    description: str
+    family: str
+    """Tasks of one family share observation layouts: a checkpoint of one resumes in another."""
+    env_cfg: Callable[[], Any]
+    agent_cfg: Callable[[], AgentCfg]
+    make_env: Callable[[Any], Any]
+
+
+def _loco_env(cfg):
+    from reasan.tasks.loco import LocoEnv
+
+    return LocoEnv(cfg)
+
+
+def _loco_cfg():
+    from reasan.tasks.loco import LocoEnvCfg
+
+    return LocoEnvCfg()
+
+
+def _loco_stage2_cfg():
+    from reasan.tasks.loco import loco_stage2_cfg
+
+    return loco_stage2_cfg()
+
+
+TASKS: dict[str, TaskSpec] = {
+    spec.name: spec
+    for spec in (
+        TaskSpec("loco", "Go2 velocity tracking, stage 1 (omnidirectional commands)", "loco",
+                 _loco_cfg, AgentCfg, _loco_env),
+        TaskSpec("loco-stage2", "Go2 velocity tracking, stage 2 (heavier payloads, stronger pushes)", "loco",
+                 _loco_stage2_cfg, AgentCfg, _loco_env),
+    )
+}
+
+
+def get_task(name: str) -> TaskSpec:
+    if name not in TASKS:
+        raise ReasanError(f"unknown task {name!r}; valid tasks: {', '.join(TASKS)}")
+    return TASKS[name]

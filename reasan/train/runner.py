@@ -1,0 +1,155 @@
+"""Training loop over rsl-rl's PPO: one progress line per iteration, TensorBoard, atomic resumable checkpoints."""
+
+from __future__ import annotations
+
+import collections
+import datetime
+import time
+from pathlib import Path
+
+import torch
+from rsl_rl.runners import OnPolicyRunner
+from torch.utils.tensorboard import SummaryWriter
+
+from reasan import config
+from reasan.errors import ReasanError
+from reasan.policies.agent import AgentCfg
+from reasan.tasks.registry import TaskSpec
+from reasan.train.checkpoint import latest_checkpoint, load_checkpoint, save_atomic
+
+
+def checkpoint_infos(task: TaskSpec, env_cfg, agent_cfg: AgentCfg, env) -> dict:
+    obs = env.get_observations()
+    return {
+        "reasan": 1,
+        "task": task.name,
+        "family": task.family,
+        "env_cfg": config.to_dict(env_cfg),
+        "agent_cfg": config.to_dict(agent_cfg),
+        "obs_dims": {k: int(v.shape[-1]) for k, v in obs.items()},
+        "num_actions": int(env.num_actions),
+    }
+
+
+def check_compatible(infos: dict, expected: dict, path: Path) -> None:
+    """Raise a one-line error when a checkpoint does not fit the task being trained."""
+    if infos["family"] != expected["family"]:
+        raise ReasanError(f"checkpoint {str(path)!r} is for task {infos['task']!r} (family {infos['family']!r}); "
+                          f"expected a {expected['family']!r} checkpoint for task {expected['task']!r}")
+    if infos["obs_dims"] != expected["obs_dims"] or infos["num_actions"] != expected["num_actions"]:
+        raise ReasanError(f"checkpoint {str(path)!r} has obs sizes {infos['obs_dims']} and {infos['num_actions']} actions; "
+                          f"task {expected['task']!r} needs {expected['obs_dims']} and {expected['num_actions']}")
+
+
+class Trainer:
+    """Runs PPO on one env; ``train`` may be called once per process."""
+
+    def __init__(self, task: TaskSpec, env_cfg, agent_cfg: AgentCfg, env, run_dir: Path, device: str = "cpu",
+                 resume: Path | None = None):
+        self.task, self.env_cfg, self.agent_cfg, self.env = task, env_cfg, agent_cfg, env
+        self.run_dir = Path(run_dir)
+        self.device = device
+        self.runner = OnPolicyRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
+        self.alg = self.runner.alg
+        self.infos = checkpoint_infos(task, env_cfg, agent_cfg, env)
+        self.start_iteration = 0
+        self.total_env_steps = 0
+        self.train_seconds = 0.0
+        if resume is not None:
+            self._resume(latest_checkpoint(resume))
+
+    def _resume(self, path: Path) -> None:
+        ckpt = load_checkpoint(path, map_location=self.device)
+        check_compatible(ckpt["infos"], self.infos, path)
+        self.alg.load(ckpt, None, strict=True)
+        self.start_iteration = int(ckpt["iter"]) + 1
+        self.total_env_steps = int(ckpt["infos"].get("total_env_steps", 0))
+        self.train_seconds = float(ckpt["infos"].get("train_seconds", 0.0))
+        if "env_state" in ckpt["infos"] and hasattr(self.env, "load_state_dict"):
+            self.env.load_state_dict(ckpt["infos"]["env_state"])
+        print(f"resumed from {path} at iteration {self.start_iteration}")
+
+    def save(self, iteration: int) -> Path:
+        saved = self.alg.save()
+        saved["iter"] = iteration
+        infos = dict(self.infos, total_env_steps=self.total_env_steps, train_seconds=self.train_seconds,
+                     saved_at=datetime.datetime.now().isoformat(timespec="seconds"))
+        if hasattr(self.env, "state_dict"):
+            infos["env_state"] = self.env.state_dict()
+        saved["infos"] = infos
+        path = self.run_dir / f"model_{iteration}.pt"
+        save_atomic(saved, path)
+        return path
+
+    def train(self, num_iterations: int, max_minutes: float | None = None) -> Path:
+        """Run ``num_iterations`` more iterations (or until ``max_minutes``); return the last checkpoint."""
+        env, alg, steps = self.env, self.alg, self.agent_cfg.num_steps_per_env
+        writer = SummaryWriter(log_dir=str(self.run_dir), flush_secs=10)
+        rewards_hist, lengths_hist = collections.deque(maxlen=100), collections.deque(maxlen=100)
+        cur_reward = torch.zeros(env.num_envs, device=self.device)
+        cur_length = torch.zeros(env.num_envs, device=self.device)
+        obs = env.get_observations().to(self.device)
+        alg.train_mode()
+        start, end = self.start_iteration, self.start_iteration + num_iterations
+        started = time.time()
+        it, last_path = start - 1, None
+        try:
+            for it in range(start, end):
+                t0 = time.time()
+                logs: dict[str, list[float]] = collections.defaultdict(list)
+                with torch.inference_mode():
+                    for _ in range(steps):
+                        actions = alg.act(obs)
+                        obs, rew, dones, extras = env.step(actions.to(env.device))
+                        obs, rew, dones = obs.to(self.device), rew.to(self.device), dones.to(self.device)
+                        alg.process_env_step(obs, rew, dones, extras)
+                        cur_reward += rew
+                        cur_length += 1
+                        ended = dones.nonzero(as_tuple=False).squeeze(-1)
+                        if ended.numel():
+                            rewards_hist.extend(cur_reward[ended].tolist())
+                            lengths_hist.extend(cur_length[ended].tolist())
+                            cur_reward[ended] = 0.0
+                            cur_length[ended] = 0.0
+                        for key, value in extras.get("log", {}).items():
+                            logs[key].append(float(value))
+                    collect_s = time.time() - t0
+                    alg.compute_returns(obs)
+                losses, stats = alg.update()
+                iter_s = time.time() - t0
+                self.total_env_steps += steps * env.num_envs
+                self.train_seconds += iter_s
+                self._log(writer, it, logs, losses, stats, rewards_hist, lengths_hist, steps * env.num_envs,
+                          iter_s, collect_s, end, started)
+                if (it + 1) % self.agent_cfg.save_interval == 0:
+                    last_path = self.save(it)
+                if max_minutes is not None and time.time() - started > max_minutes * 60.0:
+                    print(f"time budget of {max_minutes:g} min reached at iteration {it}")
+                    break
+        finally:
+            if it >= start:
+                last_path = self.save(it)
+                print(f"saved {last_path}")
+            writer.close()
+        return last_path
+
+    def _log(self, writer, it, logs, losses, stats, rewards_hist, lengths_hist, batch, iter_s, collect_s, end, started):
+        for key, values in logs.items():
+            writer.add_scalar(key.lstrip("/"), sum(values) / len(values), it)
+        for key, value in losses.items():
+            writer.add_scalar(f"Loss/{key}", value, it)
+        for key, value in stats.items():
+            writer.add_scalar(key, value, it)
+        fps = batch / iter_s
+        writer.add_scalar("Perf/env_steps_per_s", fps, it)
+        writer.add_scalar("Perf/collection_s", collect_s, it)
+        mean_reward = sum(rewards_hist) / len(rewards_hist) if rewards_hist else float("nan")
+        mean_length = sum(lengths_hist) / len(lengths_hist) if lengths_hist else float("nan")
+        if rewards_hist:
+            writer.add_scalar("Train/mean_reward", mean_reward, it)
+            writer.add_scalar("Train/mean_episode_length", mean_length, it)
+        done = it + 1 - self.start_iteration
+        eta_s = (time.time() - started) / done * (end - it - 1)
+        print(f"it {it + 1}/{end} | reward {mean_reward:8.2f} | ep_len {mean_length:6.1f} | "
+              f"{fps:8.0f} steps/s | env-steps {self.total_env_steps:.3e} | "
+              f"ETA {datetime.timedelta(seconds=int(eta_s))}", flush=True)
