@@ -10,8 +10,7 @@ import mujoco
 import numpy as np
 import torch
 
-BACKENDS = ("cpu",)
-"""Available backends; the mujoco_warp backend lands with the GPU issue."""
+BACKENDS = ("cpu", "warp")
 
 
 @dataclass(frozen=True)
@@ -116,7 +115,7 @@ def contact_sensor_layout(model: mujoco.MjModel) -> tuple[tuple[str, ...], np.nd
 def resolve_backend(backend: str | None) -> str:
     """A valid backend name; None picks the fastest one available here."""
     if backend is None:
-        return BACKENDS[-1] if _warp_usable() else "cpu"
+        return "warp" if _warp_usable() else "cpu"
     if backend not in BACKENDS:
         raise ValueError(f"unknown sim backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
     return backend
@@ -128,10 +127,14 @@ def make_sim(
 ) -> BatchedSim:
     """Build a BatchedSim of ``num_worlds`` copies of ``model`` on the chosen backend."""
     backend = resolve_backend(backend)
-    from reasan.sim.cpu import CpuSim
+    if backend == "cpu":
+        from reasan.sim.cpu import CpuSim
 
-    return CpuSim(model, num_worlds, joints, num_threads=num_threads)
+        return CpuSim(model, num_worlds, joints, num_threads=num_threads)
+    from reasan.sim.warp import WarpSim
+
+    return WarpSim(model, num_worlds, joints, device=device)
 
 
 def _warp_usable() -> bool:
-    return "warp" in BACKENDS and torch.cuda.is_available() and importlib.util.find_spec("mujoco_warp") is not None
+    return torch.cuda.is_available() and importlib.util.find_spec("mujoco_warp") is not None

@@ -121,6 +121,9 @@ class LocoEnvCfg:
     num_envs: int = 4096
     seed: int = 0
     backend: str | None = None
+    """Physics backend: cpu or warp; None = warp when CUDA and mujoco_warp are present."""
+    sim_device: str = "cuda"
+    """Device of the warp backend ('cpu' runs warp's CPU kernels, for tests); the cpu backend ignores it."""
     num_threads: int = 0
     """CPU backend threads; 0 = all cores."""
     episode_length_s: float = 20.0
@@ -169,7 +172,8 @@ class LocoEnv(BatchedEnv):
 
     def __init__(self, cfg: LocoEnvCfg, sim: BatchedSim | None = None):
         model = go2.load_model()
-        sim = sim or make_sim(model, cfg.num_envs, go2_pd_joints(model), backend=cfg.backend, num_threads=cfg.num_threads)
+        sim = sim or make_sim(model, cfg.num_envs, go2_pd_joints(model), backend=cfg.backend, device=cfg.sim_device,
+                             num_threads=cfg.num_threads)
         super().__init__(cfg, sim, go2.POLICY_DT_S, go2.NUM_JOINTS, cfg.seed)
         n, dev = self.num_envs, self.device
         self._init_constants()
@@ -226,13 +230,13 @@ class LocoEnv(BatchedEnv):
         ipos = sim.model_field("body_ipos")
         b = self._base_body
         nominal = float(sim.model.body_mass[b])
-        new_mass = nominal + self._rand(*dr.base_mass_offset_kg, (n,)).double()
+        new_mass = nominal + self._rand(*dr.base_mass_offset_kg, (n,)).to(mass)
         inertia[:, b] = torch.from_numpy(sim.model.body_inertia[b]).to(inertia) * (new_mass / nominal)[:, None]
         mass[:, b] = new_mass
         com = torch.tensor(dr.base_com_offset_m, device=self.device)
-        ipos[:, b] = torch.from_numpy(sim.model.body_ipos[b]).to(ipos) + (self._rand(-1.0, 1.0, (n, 3)) * com).double()
+        ipos[:, b] = torch.from_numpy(sim.model.body_ipos[b]).to(ipos) + (self._rand(-1.0, 1.0, (n, 3)) * com).to(ipos)
         friction = sim.model_field("geom_friction")
-        friction[:, self._robot_geoms, 0] = self._rand(*dr.friction_range, (n, 1)).double()
+        friction[:, self._robot_geoms, 0] = self._rand(*dr.friction_range, (n, 1)).to(friction)
         sim.commit_model_fields()
         j = go2.NUM_JOINTS
         sim.kp.copy_(go2.KP_NOMINAL * self._rand(*dr.kp_scale_range, (n, j)))
@@ -353,16 +357,16 @@ class LocoEnv(BatchedEnv):
         qpos = sim.qpos[env_ids]
         qpos[:, 0:2] = 0.0
         qpos[:, 2] = go2.BASE_INIT_HEIGHT_M
-        qpos[:, 3:7] = quat_from_yaw(self._rand(-math.pi, math.pi, (k,))).double()
+        qpos[:, 3:7] = quat_from_yaw(self._rand(-math.pi, math.pi, (k,))).to(qpos)
         scale = self._rand(*dr.reset_joint_scale_range, (k, go2.NUM_JOINTS)) if dr.enabled else 1.0
         joint_pos = torch.maximum(torch.minimum(self.default_joint_pos * scale, self.soft_limits[:, 1]), self.soft_limits[:, 0])
-        qpos[:, self._qpos_idx] = joint_pos.double()
+        qpos[:, self._qpos_idx] = joint_pos.to(qpos)
         sim.qpos[env_ids] = qpos
         sim.qvel[env_ids] = 0.0
         if dr.enabled:
             wrench = sim.xfrc_applied[env_ids]
-            wrench[:, self._base_body, 0:3] = self._rand(-dr.external_force_n, dr.external_force_n, (k, 3)).double()
-            wrench[:, self._base_body, 3:6] = self._rand(-dr.external_torque_nm, dr.external_torque_nm, (k, 3)).double()
+            wrench[:, self._base_body, 0:3] = self._rand(-dr.external_force_n, dr.external_force_n, (k, 3)).to(wrench)
+            wrench[:, self._base_body, 3:6] = self._rand(-dr.external_torque_nm, dr.external_torque_nm, (k, 3)).to(wrench)
             sim.xfrc_applied[env_ids] = wrench
         sim.forward(env_ids)
         self.spawn_xy[env_ids] = 0.0
@@ -403,7 +407,7 @@ class LocoEnv(BatchedEnv):
         self.push_time_left_s -= self.step_dt
         push = (self.push_time_left_s <= 0.0).nonzero(as_tuple=False).squeeze(-1)
         if push.numel() > 0:
-            self.sim.qvel[push, 0:2] += self._rand(-dr.push_vel_m_s, dr.push_vel_m_s, (int(push.numel()), 2)).double()
+            self.sim.qvel[push, 0:2] += self._rand(-dr.push_vel_m_s, dr.push_vel_m_s, (int(push.numel()), 2)).to(self.sim.qvel)
             self.push_time_left_s[push] = dr.push_interval_s
 
     def set_commands(self, commands: torch.Tensor) -> TensorDict:

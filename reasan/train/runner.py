@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import collections
+import contextlib
+import io
 import datetime
 import time
 from pathlib import Path
@@ -49,7 +51,8 @@ class Trainer:
         self.task, self.env_cfg, self.agent_cfg, self.env = task, env_cfg, agent_cfg, env
         self.run_dir = Path(run_dir)
         self.device = device
-        self.runner = OnPolicyRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
+        with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints whole model reprs at construction
+            self.runner = OnPolicyRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
         self.alg = self.runner.alg
         self.infos = checkpoint_infos(task, env_cfg, agent_cfg, env)
         self.start_iteration = 0
@@ -81,8 +84,10 @@ class Trainer:
         save_atomic(saved, path)
         return path
 
-    def train(self, num_iterations: int, max_minutes: float | None = None) -> Path:
-        """Run ``num_iterations`` more iterations (or until ``max_minutes``); return the last checkpoint."""
+    def train(self, num_iterations: int, max_minutes: float | None = None, verbose: bool = True) -> Path:
+        """Run ``num_iterations`` more iterations (or until ``max_minutes``); return the last checkpoint.
+
+        A later call continues from where the previous one stopped."""
         env, alg, steps = self.env, self.alg, self.agent_cfg.num_steps_per_env
         writer = SummaryWriter(log_dir=str(self.run_dir), flush_secs=10)
         rewards_hist, lengths_hist = collections.deque(maxlen=100), collections.deque(maxlen=100)
@@ -120,7 +125,7 @@ class Trainer:
                 self.total_env_steps += steps * env.num_envs
                 self.train_seconds += iter_s
                 self._log(writer, it, logs, losses, stats, rewards_hist, lengths_hist, steps * env.num_envs,
-                          iter_s, collect_s, end, started)
+                          iter_s, collect_s, end, started, max_minutes, verbose)
                 if (it + 1) % self.agent_cfg.save_interval == 0:
                     last_path = self.save(it)
                 if max_minutes is not None and time.time() - started > max_minutes * 60.0:
@@ -129,11 +134,14 @@ class Trainer:
         finally:
             if it >= start:
                 last_path = self.save(it)
-                print(f"saved {last_path}")
+                self.start_iteration = it + 1
+                if verbose:
+                    print(f"saved {last_path}")
             writer.close()
         return last_path
 
-    def _log(self, writer, it, logs, losses, stats, rewards_hist, lengths_hist, batch, iter_s, collect_s, end, started):
+    def _log(self, writer, it, logs, losses, stats, rewards_hist, lengths_hist, batch, iter_s, collect_s, end, started,
+             max_minutes, verbose):
         for key, values in logs.items():
             writer.add_scalar(key.lstrip("/"), sum(values) / len(values), it)
         for key, value in losses.items():
@@ -148,8 +156,12 @@ class Trainer:
         if rewards_hist:
             writer.add_scalar("Train/mean_reward", mean_reward, it)
             writer.add_scalar("Train/mean_episode_length", mean_length, it)
-        done = it + 1 - self.start_iteration
-        eta_s = (time.time() - started) / done * (end - it - 1)
+        elapsed = time.time() - started
+        eta_s = elapsed / (it + 1 - self.start_iteration) * (end - it - 1)
+        if max_minutes is not None:
+            eta_s = min(eta_s, max(max_minutes * 60.0 - elapsed, 0.0))
+        if not verbose:
+            return
         print(f"it {it + 1}/{end} | reward {mean_reward:8.2f} | ep_len {mean_length:6.1f} | "
               f"{fps:8.0f} steps/s | env-steps {self.total_env_steps:.3e} | "
               f"ETA {datetime.timedelta(seconds=int(eta_s))}", flush=True)

@@ -1,0 +1,172 @@
+"""GPU backend of BatchedSim on mujoco_warp (also runs on warp's CPU device, for tests).
+
+State lives in warp arrays; torch tensors are zero-copy views (float32). One ``step`` is the PD
+kernel + ``mujoco_warp.step`` per substep, captured once as a CUDA graph on CUDA devices. Contact and
+constraint buffers are sized per world; mujoco_warp only prints its overflows, so we mask its
+warnings, read its per-world overflow bits after every step and report those worlds as unstable (the
+env resets them and counts them).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import torch
+
+from reasan.errors import ReasanError
+from reasan.sim.batched import BatchedSim, PdJoints, contact_sensor_layout
+
+try:
+    import warp as wp
+
+    wp.config.quiet = True  # before anything initialises warp: no banner, no per-module compile lines
+    import mujoco_warp as mjw
+except ImportError:  # reported by WarpSim when asked for
+    mjw = wp = None
+
+PER_WORLD_MODEL_FIELDS = ("body_mass", "body_inertia", "body_ipos", "geom_friction")
+"""Model fields given one value per world (domain randomisation)."""
+
+
+def _memory_overflow_bits() -> int:
+    o = mjw.OverflowType
+    return int(o.ALL & ~o.ITERATIONS & ~o.LS_ITERATIONS)
+
+
+if wp is not None:
+
+    @wp.kernel
+    def _pd_kernel(
+        qpos: wp.array2d(dtype=wp.float32), qvel: wp.array2d(dtype=wp.float32), target: wp.array2d(dtype=wp.float32),
+        kp: wp.array2d(dtype=wp.float32), kd: wp.array2d(dtype=wp.float32), strength: wp.array2d(dtype=wp.float32),
+        qpos_index: wp.array(dtype=wp.int32), dof_index: wp.array(dtype=wp.int32), act_index: wp.array(dtype=wp.int32),
+        torque_limit: wp.float32, velocity_limit: wp.float32,
+        ctrl: wp.array2d(dtype=wp.float32), torque_out: wp.array2d(dtype=wp.float32),
+    ):
+        # same law as reasan.sim.actuator.pd_torque + dc_motor_clip
+        w, j = wp.tid()
+        q = qpos[w, qpos_index[j]]
+        qd = qvel[w, dof_index[j]]
+        tau = strength[w, j] * (kp[w, j] * (target[w, j] - q) - kd[w, j] * qd)
+        qdc = wp.clamp(qd, -2.0 * velocity_limit, 2.0 * velocity_limit)
+        upper = wp.min(torque_limit * (1.0 - qdc / velocity_limit), torque_limit)
+        lower = wp.max(torque_limit * (-1.0 - qdc / velocity_limit), -torque_limit)
+        tau = wp.min(wp.max(tau, lower), upper)
+        ctrl[w, act_index[j]] = tau
+        torque_out[w, j] = tau
+
+    @wp.kernel
+    def _contact_max_kernel(
+        sensordata: wp.array2d(dtype=wp.float32), force_adr: wp.array(dtype=wp.int32),
+        force_max: wp.array2d(dtype=wp.float32),
+    ):
+        w, b = wp.tid()
+        a = force_adr[b]
+        f = wp.vec3(sensordata[w, a], sensordata[w, a + 1], sensordata[w, a + 2])
+        force_max[w, b] = wp.max(force_max[w, b], wp.length(f))
+
+
+class WarpSim(BatchedSim):
+    backend = "warp"
+
+    def __init__(self, model: mujoco.MjModel, num_worlds: int, joints: PdJoints, device: str | torch.device = "cuda",
+                 nconmax: int = 24, njmax: int = 96):
+        if mjw is None:
+            raise ReasanError("--backend warp needs mujoco_warp and warp-lang: pip install mujoco-warp==4.0.0 warp-lang==1.20.1")
+        self.device = torch.device(device)
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise ReasanError("--backend warp on cuda but torch sees no CUDA device; use --backend cpu")
+        wp.init()
+        self._wp_device = wp.device_from_torch(self.device) if self.device.type == "cuda" else "cpu"
+        self.model = model
+        self.num_worlds = num_worlds
+        self.joints = joints
+        self.contact_body_names, force_adr = contact_sensor_layout(model)
+        host = mujoco.MjData(model)
+        mujoco.mj_forward(model, host)
+        n_j = len(joints.qpos_index)
+        with wp.ScopedDevice(self._wp_device):
+            self._m = mjw.put_model(model, batch_sizes={name: num_worlds for name in PER_WORLD_MODEL_FIELDS})
+            self._m.opt.warn_overflow = 0  # overflows are read from d.overflow below, per world
+            self._d = mjw.put_data(model, host, nworld=num_worlds, nconmax=nconmax, njmax=njmax)
+            self._target = wp.zeros((num_worlds, n_j), dtype=wp.float32)
+            self._kp = wp.ones((num_worlds, n_j), dtype=wp.float32)
+            self._kd = wp.ones((num_worlds, n_j), dtype=wp.float32)
+            self._strength = wp.ones((num_worlds, n_j), dtype=wp.float32)
+            self._torque = wp.zeros((num_worlds, n_j), dtype=wp.float32)
+            self._force_max = wp.zeros((num_worlds, len(self.contact_body_names)), dtype=wp.float32)
+            self._qpos_index = wp.array(joints.qpos_index.astype(np.int32))
+            self._dof_index = wp.array(joints.dof_index.astype(np.int32))
+            self._act_index = wp.array(joints.actuator_index.astype(np.int32))
+            self._force_adr = wp.array(force_adr.astype(np.int32))
+        d, t = self._d, wp.to_torch
+        self.qpos, self.qvel, self.ctrl = t(d.qpos), t(d.qvel), t(d.ctrl)
+        self.xfrc_applied, self.mocap_pos, self.mocap_quat = t(d.xfrc_applied), t(d.mocap_pos), t(d.mocap_quat)
+        self.sensordata, self.body_pos_w, self.body_quat_w = t(d.sensordata), t(d.xpos), t(d.xquat)
+        self.kp, self.kd, self.motor_strength = t(self._kp), t(self._kd), t(self._strength)
+        self.applied_torque, self.contact_force_max_n = t(self._torque), t(self._force_max)
+        self._overflow = t(d.overflow)
+        self._fields = {name: t(getattr(self._m, name)) for name in PER_WORLD_MODEL_FIELDS}
+        self._graph_key = None
+        self._graph = None
+
+    def _launch_substeps(self, nsubsteps: int, contact_history: int) -> None:
+        n_j = len(self.joints.qpos_index)
+        self._force_max.zero_()
+        for sub in range(nsubsteps):
+            wp.launch(_pd_kernel, dim=(self.num_worlds, n_j), inputs=[
+                self._d.qpos, self._d.qvel, self._target, self._kp, self._kd, self._strength,
+                self._qpos_index, self._dof_index, self._act_index,
+                float(self.joints.torque_limit_nm), float(self.joints.velocity_limit_rad_s),
+                self._d.ctrl, self._torque])
+            mjw.step(self._m, self._d)
+            if sub >= nsubsteps - contact_history:
+                wp.launch(_contact_max_kernel, dim=(self.num_worlds, len(self.contact_body_names)),
+                          inputs=[self._d.sensordata, self._force_adr, self._force_max])
+
+    def step(self, joint_targets_rad: torch.Tensor, nsubsteps: int, contact_history: int) -> torch.Tensor:
+        wp.to_torch(self._target).copy_(joint_targets_rad)
+        self._overflow.zero_()
+        with wp.ScopedDevice(self._wp_device):
+            if self.device.type != "cuda":
+                self._launch_substeps(nsubsteps, contact_history)
+            else:
+                key = (nsubsteps, contact_history)
+                if self._graph_key != key:
+                    self._launch_substeps(nsubsteps, contact_history)  # compile kernels outside the capture
+                    with wp.ScopedCapture() as capture:
+                        self._launch_substeps(nsubsteps, contact_history)
+                    self._graph, self._graph_key = capture.graph, key
+                wp.capture_launch(self._graph)
+        overflow = (self._overflow & _memory_overflow_bits()) != 0
+        finite = torch.isfinite(self.qpos).all(dim=1) & torch.isfinite(self.qvel).all(dim=1)
+        return overflow | ~finite
+
+    def reset(self, world_ids: torch.Tensor) -> None:
+        mask = torch.zeros(self.num_worlds, dtype=torch.bool, device=self.device)
+        mask[world_ids.to(self.device)] = True
+        with wp.ScopedDevice(self._wp_device):
+            mjw.reset_data(self._m, self._d, reset=wp.from_torch(mask))
+        self.contact_force_max_n[mask] = 0.0
+        self.applied_torque[mask] = 0.0
+
+    def forward(self, world_ids: torch.Tensor | None = None) -> None:
+        with wp.ScopedDevice(self._wp_device):
+            mjw.forward(self._m, self._d)  # all worlds: a subset would cost a host round trip
+
+    def model_field(self, name: str) -> torch.Tensor:
+        if name not in self._fields:
+            raise ReasanError(f"model field {name!r} is not per-world on the warp backend; "
+                              f"per-world fields: {', '.join(PER_WORLD_MODEL_FIELDS)}")
+        return self._fields[name]
+
+    def commit_model_fields(self) -> None:
+        with wp.ScopedDevice(self._wp_device):
+            mjw.set_const(self._m, self._d)
+
+    def world_model_data(self, world: int) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """A host copy of one world (shared model fields; per-world fields of that world), for rendering."""
+        data = mujoco.MjData(self.model)
+        mjw.get_data_into(data, self.model, self._d, world_id=world)
+        mujoco.mj_forward(self.model, data)
+        return self.model, data
