@@ -63,6 +63,7 @@ class TorchPolicy(Policy):
         self.h = torch.zeros(self.actor.num_layers, batch, hidden)
         self.c = torch.zeros_like(self.h)
 
+    @torch.inference_mode()  # the states were made in inference mode by act()
     def reset(self, mask: torch.Tensor | None = None) -> None:
         if mask is None:
             self.h.zero_(), self.c.zero_()
@@ -90,8 +91,8 @@ class OnnxPolicy(Policy):
         self.family = self.metadata["family"]
         self.obs_dim = self.metadata["obs_dim"]
         self.num_actions = self.metadata["num_actions"]
-        hidden = self.metadata["rnn_hidden_dim"]
-        self.h = np.zeros((1, batch, hidden), np.float32)
+        layers, _, hidden = self.session.get_inputs()[1].shape  # h_in: (num_layers, batch, hidden)
+        self.h = np.zeros((layers, batch, hidden), np.float32)
         self.c = np.zeros_like(self.h)
 
     def reset(self, mask: torch.Tensor | None = None) -> None:

@@ -94,6 +94,7 @@ class CpuSim(BatchedSim):
     def reset(self, world_ids: torch.Tensor) -> None:
         ids = world_ids.cpu().numpy().astype(np.int64)
         self._batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._warnings_seen = self._unstable_warning_count()  # reset clears those worlds' warning counters
         self.xfrc_applied[world_ids] = 0.0
         self.contact_force_max_n[world_ids] = 0.0
         self.applied_torque[world_ids] = 0.0

@@ -97,7 +97,7 @@ class Trainer:
         alg.train_mode()
         start, end = self.start_iteration, self.start_iteration + num_iterations
         started = time.time()
-        it, last_path = start - 1, None
+        completed, last_path = start - 1, None
         try:
             for it in range(start, end):
                 t0 = time.time()
@@ -121,6 +121,7 @@ class Trainer:
                     collect_s = time.time() - t0
                     alg.compute_returns(obs)
                 losses, stats = alg.update()
+                completed = it
                 iter_s = time.time() - t0
                 self.total_env_steps += steps * env.num_envs
                 self.train_seconds += iter_s
@@ -131,10 +132,10 @@ class Trainer:
                 if max_minutes is not None and time.time() - started > max_minutes * 60.0:
                     print(f"time budget of {max_minutes:g} min reached at iteration {it}")
                     break
-        finally:
-            if it >= start:
-                last_path = self.save(it)
-                self.start_iteration = it + 1
+        finally:  # also on Ctrl-C: the last completed iteration is saved
+            if completed >= start:
+                last_path = self.save(completed)
+                self.start_iteration = completed + 1
                 if verbose:
                     print(f"saved {last_path}")
             writer.close()

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One GPU job of a chunked training run (see docs/training-log.md).
-# Usage on the device: bash scripts/gpu/train.sh TASK MINUTES NUM_ENVS [RESUME_CKPT] [extra reasan-train args...]
+# Usage on the device: [BACKEND=cpu|warp] bash scripts/gpu/train.sh TASK MINUTES NUM_ENVS [RESUME_CKPT] [extra args...]
 # Installs the carried wheels (.whlM) once per machine, trains with the learner on CUDA and writes
 # the latest checkpoint, the TensorBoard events and the log to $OUT, then prints a short table.
 set -uo pipefail
@@ -16,7 +16,7 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 run=/tmp/run-$task
 resume_arg=()
 [ -n "$resume" ] && resume_arg=(--resume "$resume")
-python3 -m reasan.cli.train "$task" --device cuda --backend cpu --num-envs "$num_envs" --minutes "$minutes" \
+python3 -m reasan.cli.train "$task" --device cuda --backend "${BACKEND:-cpu}" --num-envs "$num_envs" --minutes "$minutes" \
   --max-iterations 100000 --run-dir "$run" "${resume_arg[@]}" "$@" 2>&1 | grep -v "^\s\|^Actor\|^Critic\|^)\|^-" | tee "$out/train.log"
 latest=$(ls -t "$run"/model_*.pt | head -1)
 cp "$latest" "$out/"

@@ -1,0 +1,51 @@
+"""Write models/<module>/card.json from an export, an evaluation and the training record.
+
+usage: python scripts/model_card.py models/loco --eval eval.json --trained-on "..." --minutes 42 \
+           [--gpu-minutes 0] [--notes "..."]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+from pathlib import Path
+
+import torch
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("model_dir", type=Path)
+    p.add_argument("--eval", type=Path, required=True, help="JSON written by reasan-play walk --eval --out")
+    p.add_argument("--trained-on", required=True, help="hardware, e.g. '2-core CPU (dev machine)'")
+    p.add_argument("--minutes", type=float, required=True, help="wall-clock training minutes")
+    p.add_argument("--gpu-minutes", type=float, default=0.0)
+    p.add_argument("--notes", default="")
+    args = p.parse_args()
+    export = json.loads((args.model_dir / "export.json").read_text())
+    card = {
+        "module": export["family"],
+        "task": export["task"],
+        "date": datetime.date.today().isoformat(),
+        "iterations": export["iteration"] + 1,
+        "env_steps": export["total_env_steps"],
+        "trained_on": args.trained_on,
+        "training_minutes": args.minutes,
+        "gpu_minutes": args.gpu_minutes,
+        "onnx_parity_max_abs_error": export["parity_max_abs_error"],
+        "evaluation": json.loads(args.eval.read_text()),
+        "interface": {k: export[k] for k in ("obs_dim", "num_actions", "rnn_hidden_dim", "obs_layout", "command_scale",
+                                             "joint_names", "default_joint_pos_rad", "kp", "kd", "action_scale",
+                                             "hip_scale_factor", "action_smoothing", "policy_dt_s")},
+        "notes": args.notes,
+    }
+    infos = torch.load(args.model_dir / "policy.pt", map_location="cpu", weights_only=False)["infos"]
+    card["config"] = {"env": infos["env_cfg"], "agent": infos["agent_cfg"]}
+    card["source_checkpoint"] = Path(export["checkpoint"]).name
+    (args.model_dir / "card.json").write_text(json.dumps(card, indent=2) + "\n")
+    print(f"wrote {args.model_dir / 'card.json'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,171 @@
+"""The three CLIs: every bad input exits 2 with a one-line 'error: ...' message; the happy paths run."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import onnx
+import pytest
+import torch
+
+from reasan.cli import export as export_cli
+from reasan.cli import play as play_cli
+from reasan.cli import train as train_cli
+from reasan.deploy.metadata import METADATA_KEY
+
+
+@pytest.fixture(autouse=True)
+def in_tmp(tmp_path, monkeypatch):
+    """Run every CLI from a scratch folder, so a default runs/ folder could never land in the repo."""
+    monkeypatch.chdir(tmp_path)
+
+
+def user_error(main, argv, capsys) -> str:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("error: ")
+    return err[0]
+
+
+def test_train_unknown_task(capsys):
+    msg = user_error(train_cli.main, ["nav"], capsys)
+    assert "unknown task 'nav'" in msg and "valid tasks: loco, loco-stage2" in msg
+
+
+def test_train_unknown_set_key_names_closest(capsys):
+    msg = user_error(train_cli.main, ["loco", "--set", "env.rewards.trak_lin_vel_xy_exp=1.0"], capsys)
+    assert "unknown config key 'env.rewards.trak_lin_vel_xy_exp'" in msg
+    assert "env.rewards.track_lin_vel_xy_exp" in msg
+
+
+def test_train_malformed_set_item(capsys):
+    msg = user_error(train_cli.main, ["loco", "--set", "env.rewards.alive"], capsys)
+    assert "expected key=value" in msg
+
+
+def test_train_bad_set_value(capsys):
+    msg = user_error(train_cli.main, ["loco", "--set", "env.num_envs=many"], capsys)
+    assert "env.num_envs" in msg and "cannot parse" in msg
+
+
+def test_train_resume_missing_path(tmp_path, capsys):
+    msg = user_error(train_cli.main, ["loco", "--resume", str(tmp_path / "no_such_run")], capsys)
+    assert "does not exist" in msg and "no_such_run" in msg
+
+
+def test_train_resume_empty_folder(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    msg = user_error(train_cli.main, ["loco", "--resume", str(tmp_path / "empty")], capsys)
+    assert "no model_<iteration>.pt" in msg
+
+
+def test_train_resume_obs_size_mismatch(checkpoint_path, tmp_path, capsys):
+    ckpt = torch.load(checkpoint_path, weights_only=False)
+    ckpt["infos"]["obs_dims"] = {"actor": 48, "critic": 91}
+    bad = tmp_path / "model_2.pt"
+    torch.save(ckpt, bad)
+    msg = user_error(train_cli.main, ["loco", "--resume", str(bad), "--num-envs", "4", "--device", "cpu",
+                                      "--run-dir", str(tmp_path / "out")], capsys)
+    assert "obs sizes" in msg and "48" in msg and "45" in msg
+    assert not list((tmp_path / "out").glob("model_*.pt"))
+
+
+def test_train_resume_non_reasan_pt(tmp_path, capsys):
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"model": {"w": torch.zeros(3)}}, foreign)
+    msg = user_error(train_cli.main, ["loco", "--resume", str(foreign)], capsys)
+    assert "not a reasan-train checkpoint" in msg
+
+
+def test_train_resume_corrupt_file(tmp_path, capsys):
+    corrupt = tmp_path / "model_5.pt"
+    corrupt.write_bytes(b"\x00garbage")
+    msg = user_error(train_cli.main, ["loco", "--resume", str(tmp_path)], capsys)
+    assert "cannot read checkpoint" in msg
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without CUDA")
+def test_train_cuda_without_gpu(capsys):
+    msg = user_error(train_cli.main, ["loco", "--device", "cuda"], capsys)
+    assert "no CUDA device" in msg
+
+
+def test_train_list_keys(capsys):
+    train_cli.main(["loco", "--list-keys"])
+    out = capsys.readouterr().out
+    assert "env.rewards.track_lin_vel_xy_exp = 2.0" in out
+    assert "agent.ppo.learning_rate = 0.001" in out
+
+
+def test_play_unknown_scenario_lists_valid(capsys):
+    msg = user_error(play_cli.main, ["stairs"], capsys)
+    assert "unknown scenario 'stairs'" in msg and "valid scenarios: walk" in msg
+
+
+def test_play_missing_policy_file(tmp_path, capsys):
+    msg = user_error(play_cli.main, ["walk", "--policy", str(tmp_path / "nope.onnx")], capsys)
+    assert "not found" in msg and "nope.onnx" in msg
+    msg = user_error(play_cli.main, ["walk", "--policy", str(tmp_path / "nope_run")], capsys)
+    assert "not found" in msg
+
+
+@pytest.mark.skipif(play_cli.MODELS_DIR.joinpath("loco", "policy.onnx").is_file(), reason="a shipped model exists")
+def test_play_without_shipped_model(capsys):
+    msg = user_error(play_cli.main, ["walk"], capsys)
+    assert "no shipped loco model" in msg and "--policy" in msg
+
+
+def test_play_policy_of_wrong_family(exported, tmp_path, capsys):
+    model = onnx.load(str(exported / "policy.onnx"))
+    for prop in model.metadata_props:
+        if prop.key == METADATA_KEY:
+            meta = json.loads(prop.value)
+            meta["family"] = "nav"
+            prop.value = json.dumps(meta)
+    onnx.save(model, str(tmp_path / "nav.onnx"))
+    msg = user_error(play_cli.main, ["walk", "--policy", str(tmp_path / "nav.onnx")], capsys)
+    assert "walk needs a locomotion policy" in msg and "'nav'" in msg
+
+
+def test_export_empty_dir(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    msg = user_error(export_cli.main, [str(tmp_path / "empty"), "--out", str(tmp_path / "out")], capsys)
+    assert "no model_<iteration>.pt" in msg
+    assert not (tmp_path / "out").exists()
+
+
+def test_export_missing_dir(tmp_path, capsys):
+    msg = user_error(export_cli.main, [str(tmp_path / "missing"), "--out", str(tmp_path / "out")], capsys)
+    assert "does not exist" in msg
+
+
+def test_export_non_reasan_checkpoint(tmp_path, capsys):
+    torch.save({"weights": torch.zeros(1)}, tmp_path / "model_3.pt")
+    msg = user_error(export_cli.main, [str(tmp_path), "--out", str(tmp_path / "out")], capsys)
+    assert "not a reasan-train checkpoint" in msg
+
+
+def test_export_cli_prints_summary(checkpoint_path, tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copy(checkpoint_path, run / checkpoint_path.name)
+    export_cli.main([str(run), "--out", str(tmp_path / "out")])
+    out = capsys.readouterr().out
+    assert "(iteration 2)" in out and "ONNX vs torch max abs error" in out
+    assert (tmp_path / "out" / "policy.onnx").is_file()
+
+
+def test_play_walk_tour_cli(exported, tmp_path, capsys):
+    out_json = tmp_path / "walk.json"
+    play_cli.main(["walk", "--policy", str(exported / "policy.onnx"), "--out", str(out_json)])
+    printed = capsys.readouterr().out
+    assert "falls:" in printed and "forward 0.5" in printed
+    result = json.loads(out_json.read_text())
+    from reasan.eval.walk import WALK_TOUR
+
+    assert [s["name"] for s in result["segments"]] == [s.name for s in WALK_TOUR]
+    assert isinstance(result["falls"], int) and result["falls"] >= 0

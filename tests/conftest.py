@@ -1,0 +1,74 @@
+"""Shared fixtures: one tiny real training run (16 envs, 3 PPO iterations) and its ONNX export.
+
+The expensive steps happen once per session. Torch is pinned to one thread: this machine has two cores
+and OpenMP oversubscription makes the LSTM update ~100x slower when another process is busy.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import pytest
+import torch
+
+torch.set_num_threads(1)
+
+TRAIN_ITERATIONS = 3
+TRAIN_ENVS = 16
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _scratch_cwd(tmp_path_factory):
+    """Run the session from a scratch folder: MuJoCo appends its instability warnings to ./MUJOCO_LOG.TXT
+    (the NaN tests trigger them) and a CLI without --run-dir would write runs/; neither belongs in the repo."""
+    old = os.getcwd()
+    os.chdir(tmp_path_factory.mktemp("cwd"))
+    yield
+    os.chdir(old)
+
+
+@pytest.fixture(scope="session")
+def trained_run(tmp_path_factory):
+    """Run folder of `reasan-train loco --num-envs 16 --max-iterations 3` (checkpoint model_2.pt)."""
+    from reasan.cli.train import main
+
+    run = tmp_path_factory.mktemp("train") / "run"
+    main(["loco", "--num-envs", str(TRAIN_ENVS), "--max-iterations", str(TRAIN_ITERATIONS),
+          "--run-dir", str(run), "--device", "cpu", "--set", "env.num_threads=1"])
+    return run
+
+
+@pytest.fixture(scope="session")
+def exported(trained_run, tmp_path_factory):
+    """Output folder of `reasan-export RUN --out DIR` (policy.onnx, policy.pt, export.json)."""
+    from reasan.cli.export import main
+
+    out = tmp_path_factory.mktemp("export") / "loco"
+    main([str(trained_run), "--out", str(out)])
+    return out
+
+
+@pytest.fixture(scope="session")
+def checkpoint_path(trained_run):
+    from reasan.train.checkpoint import latest_checkpoint
+
+    return latest_checkpoint(trained_run)
+
+
+def small_loco_cfg(num_envs: int = 4, clean: bool = True, seed: int = 0):
+    """A LocoEnvCfg for tests: few envs, one sim thread, optionally no noise and no domain randomisation."""
+    from reasan.tasks.loco import LocoEnvCfg
+
+    cfg = LocoEnvCfg(num_envs=num_envs, seed=seed, backend="cpu", num_threads=1)
+    if clean:
+        cfg.noise.enabled = False
+        cfg.domain_rand.enabled = False
+    return cfg
+
+
+@pytest.fixture
+def make_loco_cfg():
+    """Factory fixture for small_loco_cfg."""
+    return small_loco_cfg

@@ -1,0 +1,139 @@
+"""Training through rsl-rl PPO: checkpoints, TensorBoard, resume and compatibility checks."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+import torch
+
+from reasan.errors import ReasanError
+from reasan.tasks.registry import get_task
+from reasan.train.checkpoint import latest_checkpoint, load_checkpoint, save_atomic
+from reasan.train.runner import Trainer, check_compatible, checkpoint_infos
+
+ITERS, ENVS, STEPS = 3, 16, 24
+
+
+def event_tags(run_dir):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run_dir))
+    acc.Reload()
+    return acc
+
+
+def test_training_writes_checkpoint_and_events(trained_run):
+    ckpts = sorted(p.name for p in trained_run.glob("model_*.pt"))
+    assert ckpts == [f"model_{ITERS - 1}.pt"]
+    assert list(trained_run.glob("*.tmp")) == []
+    assert list(trained_run.glob("events.out.tfevents.*"))
+    acc = event_tags(trained_run)
+    scalars = acc.Tags()["scalars"]
+    assert "Perf/env_steps_per_s" in scalars
+    assert any(t.startswith("Loss/") for t in scalars)
+    assert "sim/unstable_resets_total" in scalars
+    assert [e.step for e in acc.Scalars("Perf/env_steps_per_s")] == list(range(ITERS))
+
+
+def test_checkpoint_contents(checkpoint_path):
+    ckpt = load_checkpoint(checkpoint_path)
+    assert ckpt["iter"] == ITERS - 1
+    infos = ckpt["infos"]
+    assert infos["reasan"] == 1 and infos["task"] == "loco" and infos["family"] == "loco"
+    assert infos["obs_dims"] == {"actor": 45, "critic": 88}
+    assert infos["num_actions"] == 12
+    assert infos["total_env_steps"] == ITERS * STEPS * ENVS
+    assert infos["train_seconds"] > 0
+    assert infos["env_cfg"]["num_envs"] == ENVS
+    assert infos["env_cfg"]["num_threads"] == 1  # the --set override was recorded
+    assert "levels" in infos["env_state"]
+    assert {"actor_state_dict", "critic_state_dict", "optimizer_state_dict"} <= set(ckpt)
+    assert all(torch.isfinite(v).all() for v in ckpt["actor_state_dict"].values() if v.is_floating_point())
+
+
+def test_resume_continues_iterations(trained_run, tmp_path, capsys):
+    from reasan.cli.train import main
+
+    run = tmp_path / "resumed"
+    shutil.copytree(trained_run, run)
+    main(["loco", "--resume", str(run), "--max-iterations", "2", "--device", "cpu"])
+    out = capsys.readouterr().out
+    assert f"at iteration {ITERS}" in out
+    latest = latest_checkpoint(run)
+    assert latest.name == f"model_{ITERS + 1}.pt"
+    ckpt = load_checkpoint(latest)
+    assert ckpt["iter"] == ITERS + 1 > ITERS - 1
+    assert ckpt["infos"]["total_env_steps"] == (ITERS + 2) * STEPS * ENVS
+    assert list(run.glob("*.tmp")) == []
+    # the original run is untouched
+    assert sorted(p.name for p in trained_run.glob("model_*.pt")) == [f"model_{ITERS - 1}.pt"]
+
+
+def test_trainer_resume_loads_weights(checkpoint_path, tmp_path, make_loco_cfg):
+    task = get_task("loco")
+    ckpt = load_checkpoint(checkpoint_path)
+    env_cfg = make_loco_cfg(ENVS, clean=False)
+    agent_cfg = task.agent_cfg()
+    env = task.make_env(env_cfg)
+    trainer = Trainer(task, env_cfg, agent_cfg, env, tmp_path, device="cpu", resume=checkpoint_path)
+    assert trainer.start_iteration == ITERS
+    assert trainer.total_env_steps == ITERS * STEPS * ENVS
+    saved = trainer.alg.save()
+    for key, value in ckpt["actor_state_dict"].items():
+        torch.testing.assert_close(saved["actor_state_dict"][key], value)
+    # and save() writes an atomic, resumable checkpoint carrying the iteration
+    path = trainer.save(7)
+    assert path.name == "model_7.pt" and load_checkpoint(path)["iter"] == 7
+    assert list(tmp_path.glob("*.tmp")) == []
+
+
+def test_check_compatible(checkpoint_path, make_loco_cfg):
+    task = get_task("loco")
+    infos = load_checkpoint(checkpoint_path)["infos"]
+    env_cfg = make_loco_cfg(4, clean=True)
+    expected = checkpoint_infos(task, env_cfg, task.agent_cfg(), task.make_env(env_cfg))
+    check_compatible(infos, expected, checkpoint_path)  # same task: fine
+    check_compatible(infos, dict(expected, task="loco-stage2"), checkpoint_path)  # same family: fine
+    with pytest.raises(ReasanError, match="obs sizes"):
+        check_compatible(dict(infos, obs_dims={"actor": 48, "critic": 88}), expected, checkpoint_path)
+    with pytest.raises(ReasanError, match="actions"):
+        check_compatible(dict(infos, num_actions=8), expected, checkpoint_path)
+    with pytest.raises(ReasanError, match="family 'nav'"):
+        check_compatible(dict(infos, family="nav", task="nav"), expected, checkpoint_path)
+
+
+def test_save_atomic_writes_and_keeps_old_file_on_failure(tmp_path):
+    path = tmp_path / "sub" / "model_1.pt"
+    save_atomic({"a": torch.ones(3)}, path)
+    assert torch.load(path)["a"].sum() == 3
+    assert [p.name for p in path.parent.iterdir()] == ["model_1.pt"]
+    with pytest.raises(Exception):
+        save_atomic({"a": lambda: None}, path)  # unpicklable: torch.save fails mid-write
+    assert torch.load(path)["a"].sum() == 3  # the previous checkpoint survived intact
+
+
+def test_latest_checkpoint_lookup(tmp_path):
+    for it in (2, 10, 9):
+        save_atomic({"iter": it}, tmp_path / f"model_{it}.pt")
+    (tmp_path / "model_99.pt.tmp").write_bytes(b"partial")
+    (tmp_path / "model_final.pt").write_bytes(b"x")
+    assert latest_checkpoint(tmp_path).name == "model_10.pt"  # numeric, not lexicographic; .tmp ignored
+    assert latest_checkpoint(tmp_path / "model_2.pt").name == "model_2.pt"
+    with pytest.raises(ReasanError, match="does not exist"):
+        latest_checkpoint(tmp_path / "missing")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ReasanError, match="no model_<iteration>.pt"):
+        latest_checkpoint(empty)
+
+
+def test_load_checkpoint_rejects_foreign_files(tmp_path):
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"state_dict": {"w": torch.zeros(2)}}, foreign)
+    with pytest.raises(ReasanError, match="not a reasan-train checkpoint"):
+        load_checkpoint(foreign)
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a torch file at all")
+    with pytest.raises(ReasanError, match="cannot read checkpoint"):
+        load_checkpoint(garbage)
