@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import signal
+import sys
 from pathlib import Path
 
 import torch
@@ -64,6 +66,10 @@ def resolve_cfg(args) -> tuple[TrainCfg, Path | None]:
     return cfg, resume_path
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 @user_errors
 def main(argv=None) -> None:
     args = build_parser().parse_args(argv)
@@ -93,7 +99,14 @@ def main(argv=None) -> None:
     trainer = Trainer(task, cfg.env, cfg.agent, env, run_dir, device=device, resume=resume_path)
     print(f"training {task.name} with {env.num_envs} envs on {env.sim.backend} physics, learner on {device}; "
           f"logs and checkpoints in {run_dir}")
-    trainer.train(cfg.agent.max_iterations, max_minutes=args.minutes)
+    previous = signal.signal(signal.SIGTERM, _interrupt)  # a killed job saves its last iteration, like Ctrl-C
+    try:
+        trainer.train(cfg.agent.max_iterations, max_minutes=args.minutes)
+    except KeyboardInterrupt:
+        print("interrupted; the last completed iteration was saved", file=sys.stderr)
+        sys.exit(130)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

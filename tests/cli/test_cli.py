@@ -169,3 +169,26 @@ def test_play_walk_tour_cli(exported, tmp_path, capsys):
 
     assert [s["name"] for s in result["segments"]] == [s.name for s in WALK_TOUR]
     assert isinstance(result["falls"], int) and result["falls"] >= 0
+
+
+def test_train_killed_with_sigterm_saves_and_resumes(tmp_path):
+    """A job killed mid-run (SIGTERM, as batch schedulers do) leaves its last iteration on disk."""
+    import signal
+    import subprocess
+    import sys
+
+    run = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "reasan.cli.train", "loco", "--num-envs", "4", "--max-iterations", "10000",
+           "--run-dir", str(run), "--set", "agent.num_steps_per_env=4"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    for line in proc.stdout:  # wait for two completed iterations
+        if line.startswith("it 2/"):
+            break
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 130, out
+    saved = sorted(run.glob("model_*.pt"))
+    assert saved and not list(run.glob("*.tmp"))
+    assert torch.load(saved[-1], weights_only=False)["iter"] >= 1
+    train_cli.main(["loco", "--resume", str(run), "--max-iterations", "1", "--num-envs", "4"])
+    assert max(int(p.stem.split("_")[1]) for p in run.glob("model_*.pt")) > int(saved[-1].stem.split("_")[1])
