@@ -34,7 +34,11 @@ def bench_sim(num_envs: int, backend: str | None, device: str, steps: int, threa
     cfg = LocoEnvCfg(num_envs=num_envs, backend=backend, num_threads=threads)
     env = LocoEnv(cfg)
     targets = env.default_joint_pos.expand(num_envs, -1).clone()
-    physics = _rate(lambda: env.sim.step(targets, go2.DECIMATION, cfg.contact_history_substeps), steps, num_envs)
+    def physics_step():
+        with env.sim.env_step_context():
+            env.sim.step(targets, go2.DECIMATION, cfg.contact_history_substeps)
+
+    physics = _rate(physics_step, steps, num_envs)
 
     task = get_task("loco")
     agent = task.agent_cfg()

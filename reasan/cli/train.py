@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import os
 import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -40,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field, e.g. env.rewards.alive=0.5 or agent.ppo.learning_rate=5e-4")
     p.add_argument("--run-dir", type=Path, default=None, help="where checkpoints and logs go (default runs/<task>-<time>)")
+    p.add_argument("--gpus", type=int, default=1, help="train on this many GPUs of this host (one process each, "
+                                                       "torchrun + NCCL, gradients all-reduced)")
     p.add_argument("--list-keys", action="store_true", help="print every --set key with its default and exit")
     return p
 
@@ -66,6 +70,24 @@ def resolve_cfg(args) -> tuple[TrainCfg, Path | None]:
     return cfg, resume_path
 
 
+def launch_multi_gpu(gpus: int, argv: list[str]) -> None:
+    """Re-run this command under torchrun with one process per GPU of this host."""
+    if not torch.cuda.is_available() or torch.cuda.device_count() < gpus:
+        found = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        raise ReasanError(f"--gpus {gpus} but {found} CUDA device(s) are visible; lower --gpus or see docs/scaling.md")
+    rest, skip = [], False
+    for item in argv:
+        if skip:
+            skip = False
+        elif item == "--gpus":
+            skip = True
+        elif not item.startswith("--gpus="):
+            rest.append(item)
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={gpus}",
+           "-m", "reasan.cli.train", *rest]
+    sys.exit(subprocess.call(cmd))
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt(f"signal {signum}")
 
@@ -82,10 +104,18 @@ def main(argv=None) -> None:
                 value = getattr(value, part)
             print(f"{key} = {value!r}")
         return
+    if args.gpus > 1:
+        return launch_multi_gpu(args.gpus, argv if argv is not None else sys.argv[1:])
     cfg, resume_path = resolve_cfg(args)
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise ReasanError(f"--device {device} but torch sees no CUDA device; use --device cpu")
+    rank, local_rank = int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0"))
+    if int(os.getenv("WORLD_SIZE", "1")) > 1:  # one process per GPU (torchrun); seeds differ per rank
+        if device.startswith("cuda"):
+            device = f"cuda:{local_rank}"
+            cfg.env.sim_device = device
+        cfg.env.seed += rank
     torch.manual_seed(cfg.env.seed)
     if args.run_dir is not None:
         run_dir = args.run_dir
@@ -97,8 +127,9 @@ def main(argv=None) -> None:
     from reasan.train.runner import Trainer
 
     trainer = Trainer(task, cfg.env, cfg.agent, env, run_dir, device=device, resume=resume_path)
-    print(f"training {task.name} with {env.num_envs} envs on {env.sim.backend} physics, learner on {device}; "
-          f"logs and checkpoints in {run_dir}")
+    if rank == 0:
+        print(f"training {task.name} with {env.num_envs} envs per process on {env.sim.backend} physics, learner on "
+              f"{device}, {trainer.world_size} process(es); logs and checkpoints in {run_dir}")
     previous = signal.signal(signal.SIGTERM, _interrupt)  # a killed job saves its last iteration, like Ctrl-C
     try:
         trainer.train(cfg.agent.max_iterations, max_minutes=args.minutes)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+import contextlib
 import importlib.util
 from dataclasses import dataclass
 
@@ -86,6 +87,10 @@ class BatchedSim(abc.ABC):
     @abc.abstractmethod
     def commit_model_fields(self) -> None:
         """Recompute model constants that depend on per-world fields (mj_setConst)."""
+
+    def env_step_context(self) -> contextlib.AbstractContextManager:
+        """Context for one env step (physics + the env's tensor work); backends tune threads here."""
+        return contextlib.nullcontext()
 
     def sensor_slice(self, name: str) -> slice:
         """Columns of ``sensordata`` that hold the named sensor."""

@@ -6,6 +6,7 @@ torch tensors here are zero-copy views of its float64 arrays.
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
 import mujoco
@@ -108,6 +109,17 @@ class CpuSim(BatchedSim):
 
     def commit_model_fields(self) -> None:
         self._batch.set_const()
+
+    @contextlib.contextmanager
+    def env_step_context(self):
+        """torch single-threaded during env steps: its tensors here are small, and its idle OpenMP
+        threads would otherwise spin on the cores MuJoCo's pool is stepping (measured 1.6x faster)."""
+        previous = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            yield
+        finally:
+            torch.set_num_threads(previous)
 
     def world_model_data(self, world: int) -> tuple[mujoco.MjModel, mujoco.MjData]:
         """One world's model and data with derived fields computed, for rendering.

@@ -87,6 +87,10 @@ class BatchedEnv(VecEnv, abc.ABC):
         return self._obs
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        with self.sim.env_step_context():
+            return self._step(actions)
+
+    def _step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         unstable = self._apply_actions(actions)
         self.episode_length_buf += 1
         self._update_state()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import io
+import os
 import datetime
 import time
 from pathlib import Path
@@ -18,6 +19,30 @@ from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg
 from reasan.tasks.registry import TaskSpec
 from reasan.train.checkpoint import latest_checkpoint, load_checkpoint, save_atomic
+
+
+class ReasanRunner(OnPolicyRunner):
+    """rsl-rl's on-policy runner whose process group also forms on CPU (gloo), so that multi-process
+    training runs and is tested without GPUs; on CUDA it is NCCL with one GPU per local rank, as rsl-rl."""
+
+    def _configure_multi_gpu(self) -> None:
+        self.gpu_world_size = int(os.getenv("WORLD_SIZE", "1"))
+        self.is_distributed = self.gpu_world_size > 1
+        self.gpu_local_rank = int(os.getenv("LOCAL_RANK", "0"))
+        self.gpu_global_rank = int(os.getenv("RANK", "0"))
+        if not self.is_distributed:
+            self.cfg["multi_gpu"] = None
+            return
+        self.cfg["multi_gpu"] = {"global_rank": self.gpu_global_rank, "local_rank": self.gpu_local_rank,
+                                 "world_size": self.gpu_world_size}
+        backend = "gloo"
+        if str(self.device).startswith("cuda"):
+            if self.device != f"cuda:{self.gpu_local_rank}":
+                raise ReasanError(f"rank {self.gpu_global_rank} runs on {self.device}; expected cuda:{self.gpu_local_rank}")
+            torch.cuda.set_device(self.gpu_local_rank)
+            backend = "nccl"
+        if not torch.distributed.is_initialized():
+            torch.distributed.init_process_group(backend=backend, rank=self.gpu_global_rank, world_size=self.gpu_world_size)
 
 
 def checkpoint_infos(task: TaskSpec, env_cfg, agent_cfg: AgentCfg, env) -> dict:
@@ -52,8 +77,11 @@ class Trainer:
         self.run_dir = Path(run_dir)
         self.device = device
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints whole model reprs at construction
-            self.runner = OnPolicyRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
+            self.runner = ReasanRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
         self.alg = self.runner.alg
+        self.world_size = self.runner.gpu_world_size
+        self.is_main = self.runner.gpu_global_rank == 0
+        """Only rank 0 logs and writes checkpoints; every rank steps its own envs."""
         self.infos = checkpoint_infos(task, env_cfg, agent_cfg, env)
         self.start_iteration = 0
         self.total_env_steps = 0
@@ -72,7 +100,9 @@ class Trainer:
             self.env.load_state_dict(ckpt["infos"]["env_state"])
         print(f"resumed from {path} at iteration {self.start_iteration}")
 
-    def save(self, iteration: int) -> Path:
+    def save(self, iteration: int) -> Path | None:
+        if not self.is_main:
+            return None
         saved = self.alg.save()
         saved["iter"] = iteration
         infos = dict(self.infos, total_env_steps=self.total_env_steps, train_seconds=self.train_seconds,
@@ -89,12 +119,15 @@ class Trainer:
 
         A later call continues from where the previous one stopped."""
         env, alg, steps = self.env, self.alg, self.agent_cfg.num_steps_per_env
-        writer = SummaryWriter(log_dir=str(self.run_dir), flush_secs=10)
+        writer = SummaryWriter(log_dir=str(self.run_dir), flush_secs=10) if self.is_main else None
+        verbose = verbose and self.is_main
         rewards_hist, lengths_hist = collections.deque(maxlen=100), collections.deque(maxlen=100)
         cur_reward = torch.zeros(env.num_envs, device=self.device)
         cur_length = torch.zeros(env.num_envs, device=self.device)
         obs = env.get_observations().to(self.device)
         alg.train_mode()
+        if self.world_size > 1:
+            alg.broadcast_parameters()
         start, end = self.start_iteration, self.start_iteration + num_iterations
         started = time.time()
         completed, last_path = start - 1, None
@@ -123,14 +156,16 @@ class Trainer:
                 losses, stats = alg.update()
                 completed = it
                 iter_s = time.time() - t0
-                self.total_env_steps += steps * env.num_envs
+                self.total_env_steps += steps * env.num_envs * self.world_size
                 self.train_seconds += iter_s
-                self._log(writer, it, logs, losses, stats, rewards_hist, lengths_hist, steps * env.num_envs,
-                          iter_s, collect_s, end, started, max_minutes, verbose)
+                if writer is not None:
+                    self._log(writer, it, logs, losses, stats, rewards_hist, lengths_hist,
+                              steps * env.num_envs * self.world_size, iter_s, collect_s, end, started, max_minutes, verbose)
                 if (it + 1) % self.agent_cfg.save_interval == 0:
                     last_path = self.save(it)
-                if max_minutes is not None and time.time() - started > max_minutes * 60.0:
-                    print(f"time budget of {max_minutes:g} min reached at iteration {it}")
+                if max_minutes is not None and self._all_ranks_agree(time.time() - started > max_minutes * 60.0):
+                    if verbose:
+                        print(f"time budget of {max_minutes:g} min reached at iteration {it}")
                     break
         finally:  # also on Ctrl-C: the last completed iteration is saved
             if completed >= start:
@@ -138,8 +173,30 @@ class Trainer:
                 self.start_iteration = completed + 1
                 if verbose:
                     print(f"saved {last_path}")
-            writer.close()
+            if writer is not None:
+                writer.close()
+        if self.world_size > 1:
+            self.check_ranks_in_sync()
         return last_path
+
+    def _all_ranks_agree(self, flag: bool) -> bool:
+        """True on every rank when any rank says so, so that all ranks leave the loop together."""
+        if self.world_size == 1:
+            return flag
+        value = torch.tensor([float(flag)], device=self.device)
+        torch.distributed.all_reduce(value, op=torch.distributed.ReduceOp.MAX)
+        return bool(value.item())
+
+    def check_ranks_in_sync(self) -> float:
+        """Max abs difference of actor and critic weights between rank 0 and any other rank (0.0 when
+        the gradient all-reduce kept them identical); rank 0 prints it."""
+        params = torch.cat([p.detach().flatten() for m in (self.alg.actor, self.alg.critic) for p in m.parameters()])
+        gathered = [torch.empty_like(params) for _ in range(self.world_size)]
+        torch.distributed.all_gather(gathered, params)
+        diff = max(float((g - gathered[0]).abs().max()) for g in gathered)
+        if self.is_main:
+            print(f"weights of {self.world_size} ranks: max abs difference {diff:.3e}")
+        return diff
 
     def _log(self, writer, it, logs, losses, stats, rewards_hist, lengths_hist, batch, iter_s, collect_s, end, started,
              max_minutes, verbose):
