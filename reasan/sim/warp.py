@@ -24,7 +24,8 @@ try:
 except ImportError:  # reported by WarpSim when asked for
     mjw = wp = None
 
-PER_WORLD_MODEL_FIELDS = ("body_mass", "body_inertia", "body_ipos", "geom_friction")
+PER_WORLD_MODEL_FIELDS = ("body_mass", "body_inertia", "body_ipos", "geom_friction", "geom_size", "geom_pos",
+                          "geom_aabb", "geom_rbound")
 """Model fields given one value per world (domain randomisation)."""
 
 
