@@ -14,7 +14,7 @@ import torch
 from reasan.cli import user_errors
 from reasan.errors import ReasanError
 
-TARGETS = ("sim",)
+TARGETS = ("sim", "raycast")
 
 
 def _rate(fn, steps: int, num_envs: int) -> float:
@@ -65,6 +65,50 @@ def bench_sim(num_envs: int, backend: str | None, device: str, steps: int, threa
             "physics": physics, "inference": inference, "training": training, "peak_gpu_gb": peak_gb}
 
 
+def _ms_per_call(fn, device: str, repeats: int = 5) -> float:
+    fn()
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+    start = time.perf_counter()
+    for _ in range(repeats):
+        fn()
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+    return (time.perf_counter() - start) / repeats * 1e3
+
+
+def bench_raycast(num_worlds: int, device: str, num_obstacles: int = 40) -> dict:
+    """ms per call: the ray fan (3 layers x 180 rays), the LiDAR (6000 rays) and its grid binning."""
+    from reasan.raycast.fan import cast_fan, fan_origins_w
+    from reasan.raycast.lidar import cast_lidar
+    from reasan.raycast.lidar_grid import bin_points, hit_points_base
+    from reasan.raycast.lidar_pattern import MOUNT_POS_BASE_M, cached_pattern, directions_sensor_frame, pattern_frame
+
+    gen = torch.Generator().manual_seed(0)
+    rand = lambda *shape: torch.rand(*shape, generator=gen).to(device)  # noqa: E731
+    n, k = num_worlds, num_obstacles
+    kind = (rand(n, k) < 0.5).int()
+    center, half = rand(n, k, 2) * 16.0 - 8.0, 0.1 + 0.4 * rand(n, k, 2)
+    yaw, height, vel = rand(n, k) * 6.28, 0.5 + rand(n, k), rand(n, k, 2)
+    base = torch.zeros(n, 3, device=device)
+    base[:, 2] = 0.3
+    quat = torch.zeros(n, 4, device=device)
+    quat[:, 0] = 1.0
+    origins = fan_origins_w(base, torch.zeros(n, device=device))
+    fan = _ms_per_call(lambda: cast_fan(origins, torch.zeros(n, device=device), kind, center, half, yaw, height, vel,
+                                        reference_w=base), device)
+    dirs = directions_sensor_frame(torch.as_tensor(pattern_frame(cached_pattern(), 1))).to(device)
+    lidar = _ms_per_call(lambda: cast_lidar(base, quat, MOUNT_POS_BASE_M, dirs, kind, center, half, yaw, height), device)
+    ranges = cast_lidar(base, quat, MOUNT_POS_BASE_M, dirs, kind, center, half, yaw, height)
+    mount = torch.tensor(MOUNT_POS_BASE_M, device=device)
+
+    def binning():
+        points, valid = hit_points_base(mount, dirs[None].expand(n, -1, -1), ranges)
+        return bin_points(points, valid)
+
+    return {"num_worlds": n, "fan_ms": fan, "lidar_ms": lidar, "binning_ms": _ms_per_call(binning, device)}
+
+
 @user_errors
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="reasan-bench", description=__doc__)
@@ -75,10 +119,21 @@ def main(argv=None) -> None:
     p.add_argument("--steps", type=int, default=50, help="policy steps per measurement")
     p.add_argument("--threads", type=int, default=0, help="cpu backend threads (0 = all cores)")
     p.add_argument("--train-iterations", type=int, default=2)
+    p.add_argument("--num-worlds", type=int, nargs="+", default=None, help="raycast: worlds per call "
+                                                                           "(default 4096 on cuda, 256 on cpu)")
     args = p.parse_args(argv)
     if args.target not in TARGETS:
         raise ReasanError(f"unknown benchmark {args.target!r}; valid: {', '.join(TARGETS)}")
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
+    if args.target == "raycast":
+        worlds = args.num_worlds or [4096 if device.startswith("cuda") else 256]
+        print(f"ray casting on {device} ({torch.cuda.get_device_name() if device.startswith('cuda') else os.cpu_count()} "
+              f"{'' if device.startswith('cuda') else 'cores'}), 40 obstacles per world; ms per call")
+        print(f"{'worlds':>7} {'fan 540 rays':>13} {'lidar 6000 rays':>16} {'binning':>9}")
+        for n in worlds:
+            r = bench_raycast(n, device)
+            print(f"{r['num_worlds']:>7} {r['fan_ms']:>13.2f} {r['lidar_ms']:>16.2f} {r['binning_ms']:>9.2f}", flush=True)
+        return
     cpu = f"{os.cpu_count()} cores ({platform.processor() or platform.machine()})"
     gpu = torch.cuda.get_device_name() if device.startswith("cuda") else "none"
     print(f"loco task, policy step = 4 physics substeps of 5 ms; CPU: {cpu}; GPU: {gpu}; learner on {device}")
