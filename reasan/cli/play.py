@@ -41,10 +41,22 @@ def print_benchmark(summary: dict) -> None:
           f"(randomised dynamics, pushes and sensor noise on)")
 
 
+def render_scene_png(name: str, path: Path, seed: int) -> None:
+    import imageio.v2 as imageio
+
+    from reasan.eval.scenes import render
+
+    imageio.imwrite(path, render(name, seed))
+    print(f"{name} (seed {seed}): {path}")
+
+
 @user_errors
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="reasan-play", description=__doc__)
-    p.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
+    p.add_argument("scenario", nargs="?", default=None, help=f"one of: {', '.join(SCENARIOS)}")
+    p.add_argument("--scene", default=None, help="draw a scene top-down instead of playing: softchase, scatter, "
+                                                 "maze, scasparse, scadense, dymaze, hold (with --render FILE.png)")
+    p.add_argument("--render", type=Path, default=None, help="--scene: the PNG to write")
     p.add_argument("--policy", type=Path, default=None, help="loco model: .onnx, checkpoint or run folder "
                                                               "(default models/loco/policy.onnx)")
     p.add_argument("--eval", action="store_true", help="walk: the randomised tracking benchmark instead of the tour")
@@ -53,6 +65,10 @@ def main(argv=None) -> None:
     p.add_argument("--video", type=Path, default=None, help="write an mp4 of the run (tour only)")
     p.add_argument("--out", type=Path, default=None, help="write the results as JSON")
     args = p.parse_args(argv)
+    if args.scene is not None:
+        return render_scene_png(args.scene, args.render or Path(f"{args.scene}.png"), args.seed)
+    if args.scenario is None:
+        raise ReasanError(f"no scenario given; valid scenarios: {', '.join(SCENARIOS)} (or --scene NAME --render FILE.png)")
     if args.scenario not in SCENARIOS:
         raise ReasanError(f"unknown scenario {args.scenario!r}; valid scenarios: {', '.join(SCENARIOS)}")
     from reasan.deploy.policy import load_policy

@@ -1,0 +1,101 @@
+"""Top-down pictures of a scene: obstacles, robot, goal, guidance arrows and the 180 rays (numpy raster)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from reasan.raycast.fan import cast_fan, fan_origins_w, normalized_rays
+from reasan.scene.guidance import GuidanceField
+from reasan.scene.layouts import ObstacleLayout
+
+COLORS = {"floor": (236, 236, 232), "static": (70, 70, 80), "dynamic": (220, 110, 40), "ray": (60, 150, 230),
+          "ray_hit": (200, 40, 40), "robot": (20, 120, 60), "goal": (230, 180, 0), "guide": (150, 150, 150)}
+
+
+@dataclass
+class View:
+    """Square window: centre (m) and side (m) mapped onto size_px pixels (y up)."""
+
+    center_xy_m: tuple[float, float]
+    side_m: float
+    size_px: int = 800
+
+    def to_px(self, xy: np.ndarray) -> np.ndarray:
+        scale = self.size_px / self.side_m
+        col = (xy[..., 0] - self.center_xy_m[0] + self.side_m / 2) * scale
+        row = (self.center_xy_m[1] + self.side_m / 2 - xy[..., 1]) * scale
+        return np.stack([row, col], axis=-1)
+
+    def pixel_centres_m(self) -> np.ndarray:
+        idx = (np.arange(self.size_px) + 0.5) * self.side_m / self.size_px
+        x = self.center_xy_m[0] - self.side_m / 2 + idx
+        y = self.center_xy_m[1] + self.side_m / 2 - idx
+        xx, yy = np.meshgrid(x, y)
+        return np.stack([xx, yy], axis=-1).reshape(-1, 2)
+
+
+def _line(img: np.ndarray, view: View, a: np.ndarray, b: np.ndarray, color, width: int = 1) -> None:
+    pa, pb = view.to_px(a), view.to_px(b)
+    n = int(max(np.abs(pb - pa).max(), 1)) * 2
+    pts = pa[None] + (pb - pa)[None] * np.linspace(0, 1, n)[:, None]
+    for dr in range(-(width // 2), width // 2 + 1):
+        for dc in range(-(width // 2), width // 2 + 1):
+            r = np.clip(pts[:, 0].astype(int) + dr, 0, img.shape[0] - 1)
+            c = np.clip(pts[:, 1].astype(int) + dc, 0, img.shape[1] - 1)
+            img[r, c] = color
+
+
+def _disc(img: np.ndarray, view: View, center: np.ndarray, radius_m: float, color) -> None:
+    p = view.to_px(center)
+    rad = radius_m * view.size_px / view.side_m
+    rr, cc = np.ogrid[:img.shape[0], :img.shape[1]]
+    img[(rr - p[0]) ** 2 + (cc - p[1]) ** 2 <= rad ** 2] = color
+
+
+def render_scene(layout: ObstacleLayout, view: View, robot_xy=(0.0, 0.0), robot_yaw_rad: float = 0.0,
+                 goal_xy=None, guidance: GuidanceField | None = None, rays: bool = True) -> np.ndarray:
+    """RGB image (size_px, size_px, 3) of world 0 of ``layout``."""
+    world = layout.select([0])
+    img = np.empty((view.size_px, view.size_px, 3), np.uint8)
+    img[:] = COLORS["floor"]
+    pixels = torch.as_tensor(view.pixel_centres_m(), dtype=torch.float32)
+    for dynamic, color in ((False, "static"), (True, "dynamic")):
+        keep = (world.dynamic[0] == dynamic) & (world.kind[0] >= 0)
+        sub = world.select([0])
+        sub.kind = torch.where(keep[None], sub.kind, torch.full_like(sub.kind, -1))
+        inside = torch.cat([sub.occupied(chunk[None])[0] for chunk in pixels.split(40_000)])
+        img.reshape(-1, 3)[inside.numpy()] = COLORS[color]
+    if guidance is not None:
+        step = guidance.cell_m
+        h, w = guidance.shape
+        ox, oy = guidance.origin_xy_m
+        centres = np.stack(np.meshgrid(ox + (np.arange(w) + 0.5) * step, oy + (np.arange(h) + 0.5) * step), -1)
+        centres = centres.reshape(-1, 2)
+        dirs = guidance.lookup(torch.as_tensor(centres, dtype=torch.float32)).numpy()
+        for c, d in zip(centres, dirs):
+            if np.abs(d).sum() > 0:
+                _line(img, view, c - 0.25 * step * d, c + 0.3 * step * d, COLORS["guide"])
+    robot = np.asarray(robot_xy, dtype=np.float32)
+    if rays:
+        base = torch.tensor([[robot[0], robot[1], 0.3]])
+        yaw = torch.tensor([robot_yaw_rad])
+        hits = cast_fan(fan_origins_w(base, yaw, layer_heights_m=(0.0,)), yaw, world.kind, world.center_xy_m,
+                        world.half_extent_m, world.yaw_rad, world.height_m, torch.zeros(1, world.max_obstacles, 2),
+                        reference_w=base)
+        dist = normalized_rays(hits.distance_m)[0].numpy() * 3.0
+        angles = robot_yaw_rad - math.pi + np.arange(180) * (2 * math.pi / 180)
+        for d, a in zip(dist, angles):
+            end = robot + d * np.array([math.cos(a), math.sin(a)])
+            _line(img, view, robot, end, COLORS["ray"])
+            if d < 3.0:
+                _disc(img, view, end, 0.03, COLORS["ray_hit"])
+    if goal_xy is not None:
+        _disc(img, view, np.asarray(goal_xy, dtype=np.float32), 0.25, COLORS["goal"])
+    _disc(img, view, robot, 0.22, COLORS["robot"])
+    heading = robot + 0.45 * np.array([math.cos(robot_yaw_rad), math.sin(robot_yaw_rad)])
+    _line(img, view, robot, heading, COLORS["robot"], width=3)
+    return img
