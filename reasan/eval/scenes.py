@@ -1,18 +1,27 @@
-"""Named scenes for pictures and evaluation: each returns a layout with its spawn, goal and guidance."""
+"""Named scenes for pictures and evaluation, parameterised by reasan/cfg/scenes/<name>.toml.
+
+Each TOML names a generator of reasan.scene.layouts and its keyword arguments; ``make_scene`` builds the
+layout with its spawn, goal and guidance field.
+"""
 
 from __future__ import annotations
 
+import inspect
+import tomllib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
-import torch
 
 from reasan.errors import ReasanError
 from reasan.scene import layouts
 from reasan.scene.guidance import GuidanceField, occupancy_grid
 from reasan.scene.layouts import ObstacleLayout
 
+SCENE_CFG_DIR = Path(__file__).resolve().parents[1] / "cfg" / "scenes"
+SCENES = ("softchase", "scatter", "maze", "scasparse", "scadense", "dymaze", "hold")
 GUIDE_CELL_M = 0.5
+"""Cell of the guidance grid of open scenes (mazes use their own cells)."""
 
 
 @dataclass
@@ -22,14 +31,20 @@ class Scene:
     spawn_xy: np.ndarray
     goal_xy: np.ndarray | None
     guidance: GuidanceField | None
-    side_m: float
+    view_side_m: float
+
+
+def scene_cfg(name: str) -> dict:
+    if name not in SCENES:
+        raise ReasanError(f"unknown scene {name!r}; valid scenes: {', '.join(SCENES)}")
+    return tomllib.loads((SCENE_CFG_DIR / f"{name}.toml").read_text())
 
 
 def _cell(xy, origin, cell_m) -> tuple[int, int]:
     return int((xy[1] - origin[1]) // cell_m), int((xy[0] - origin[0]) // cell_m)
 
 
-def _free_space_guidance(layout, goal, side_m, center) -> GuidanceField:
+def _open_guidance(layout: ObstacleLayout, goal: np.ndarray, side_m: float, center: np.ndarray) -> GuidanceField:
     n = int(np.ceil(side_m / GUIDE_CELL_M))
     origin = (center[0] - n * GUIDE_CELL_M / 2, center[1] - n * GUIDE_CELL_M / 2)
     occ = occupancy_grid(layout.select([0]), GUIDE_CELL_M, origin, (n, n), inflate_m=0.2)[0]
@@ -38,42 +53,41 @@ def _free_space_guidance(layout, goal, side_m, center) -> GuidanceField:
     return GuidanceField(occ, GUIDE_CELL_M, origin, goal_cell)
 
 
-def make_scene(name: str, seed: int = 0) -> Scene:
-    if name == "softchase":
-        lay = layouts.softchase_static(1, seed)
-        return Scene(name, lay, np.zeros(2), None, None, 10.0)
-    if name == "scatter":
-        lay = layouts.scatter(1, seed)
-        return Scene(name, lay, np.zeros(2), None, None, 12.5)
-    if name in ("maze", "dymaze"):
-        rows = 40 if name == "maze" else 20
-        lay, spawn, goal, walls = (layouts.maze_layout(1, seed) if name == "maze" else layouts.dymaze(1, seed))
-        cell = 1.75
-        origin = layouts.maze_origin_xy(rows, rows, cell)
-        spawn, goal = spawn[0].numpy(), goal[0].numpy()
-        guide = GuidanceField.for_maze(walls[0], _cell(goal, origin, cell), cell, origin)
-        return Scene(name, lay, spawn, goal, guide, rows * cell + 1.0)
-    if name in ("scasparse", "scadense", "hold"):
-        lay, spawn, goal = getattr(layouts, name)(1, seed)
-        spawn, goal = spawn[0].numpy(), goal[0].numpy()
-        if name == "hold":
-            return Scene(name, lay, spawn, None, None, 10.0)
-        center = (spawn + goal) / 2
-        guide = _free_space_guidance(lay, goal, 20.0, center)
-        return Scene(name, lay, spawn, goal, guide, 20.0)
-    raise ReasanError(f"unknown scene {name!r}; valid scenes: {', '.join(SCENES)}")
-
-
-SCENES = ("softchase", "scatter", "maze", "scasparse", "scadense", "dymaze", "hold")
+def make_scene(name: str, seed: int = 0, overrides: dict | None = None) -> Scene:
+    """One world of the named scene; ``overrides`` replace entries of the TOML's [params]."""
+    cfg = scene_cfg(name)
+    generator = getattr(layouts, cfg["generator"])
+    params = {k: tuple(v) if isinstance(v, list) else v for k, v in {**cfg["params"], **(overrides or {})}.items()}
+    valid = set(inspect.signature(generator).parameters) - {"num_worlds", "seed"}
+    unknown = sorted(set(params) - valid)
+    if unknown:
+        raise ReasanError(f"scene {name!r}: unknown parameter(s) {', '.join(unknown)}; valid: {', '.join(sorted(valid))}")
+    out = generator(1, seed, **params)
+    side = float(cfg["view_side_m"])
+    if not isinstance(out, tuple):
+        return Scene(name, out, np.zeros(2), None, None, side)
+    layout, spawn, goal = out[0], out[1][0].numpy(), out[2][0].numpy()
+    if len(out) == 4:  # mazes: guidance over the maze cells, blocked by its walls
+        rows, cols, cell = params.get("rows", 40), params.get("cols", 40), params.get("cell_m", 1.75)
+        origin = layouts.maze_origin_xy(rows, cols, cell)
+        return Scene(name, layout, spawn, goal, GuidanceField.for_maze(out[3][0], _cell(goal, origin, cell), cell, origin),
+                     side)
+    if np.allclose(spawn, goal):  # hold: the goal is the start itself
+        return Scene(name, layout, spawn, None, None, side)
+    return Scene(name, layout, spawn, goal, _open_guidance(layout, goal, side, (spawn + goal) / 2), side)
 
 
 def render(name: str, seed: int = 0, size_px: int = 800) -> np.ndarray:
+    """Top-down RGB picture of the named scene (reasan.eval.topdown)."""
     from reasan.eval.topdown import View, render_scene
 
     scene = make_scene(name, seed)
-    center = tuple(scene.spawn_xy if scene.goal_xy is None else (scene.spawn_xy + scene.goal_xy) / 2)
-    if name in ("maze", "dymaze"):
-        center = (0.0, 0.0)
-    yaw = 0.0 if scene.goal_xy is None else float(np.arctan2(*(scene.goal_xy - scene.spawn_xy)[::-1]))
-    view = View(center, scene.side_m, size_px)
-    return render_scene(scene.layout, view, torch.as_tensor(scene.spawn_xy).tolist(), yaw, scene.goal_xy, scene.guidance)
+    if scene.goal_xy is None:
+        center, yaw = scene.spawn_xy, 0.0
+    else:
+        center = (scene.spawn_xy + scene.goal_xy) / 2
+        yaw = float(np.arctan2(*(scene.goal_xy - scene.spawn_xy)[::-1]))
+    if scene.guidance is not None and scene.name in ("maze", "dymaze"):
+        center = np.zeros(2)
+    view = View(tuple(float(c) for c in center), scene.view_side_m, size_px)
+    return render_scene(scene.layout, view, scene.spawn_xy.tolist(), yaw, scene.goal_xy, scene.guidance)

@@ -429,7 +429,9 @@ class LocoEnv(BatchedEnv):
     def _observations(self) -> TensorDict:
         clean = self.actor_obs_clean()
         noise = (2.0 * torch.rand(clean.shape, generator=self.generator, device=self.device) - 1.0) * self._obs_noise
-        foot_rel = self.foot_pos_w - self.base_pos_w[:, None, :]
+        # foot sensors and body poses both describe the state before the last substep
+        base_then = self.sim.body_pos_w[:, self._base_body].float()
+        foot_rel = self.foot_pos_w - base_then[:, None, :]
         critic = torch.cat([
             clean, self.base_lin_vel_b * 2.0, self.foot_contact.float(), self.torque / go2.TORQUE_LIMIT_NM,
             self.foot_vel_w.reshape(self.num_envs, -1), foot_rel.reshape(self.num_envs, -1),

@@ -28,3 +28,15 @@ def test_every_scene_builds_and_unknown_is_an_error():
     with pytest.raises(ReasanError, match="valid scenes"):
         make_scene("nope")
     assert torch.is_tensor(scene.layout.kind)
+
+
+def test_scene_parameters_come_from_cfg_and_are_checked():
+    dense = make_scene("scadense", seed=0)
+    sparse = make_scene("scasparse", seed=0)
+    assert int((dense.layout.kind >= 0).sum()) > int((sparse.layout.kind >= 0).sum())
+    wider = make_scene("scadense", seed=0, overrides={"min_spacing_m": 3.0})
+    assert int((wider.layout.kind >= 0).sum()) < int((dense.layout.kind >= 0).sum())
+    with pytest.raises(ReasanError, match="unknown parameter"):
+        make_scene("maze", overrides={"rowz": 3})
+    maze = make_scene("maze", seed=0, overrides={"rows": 8, "cols": 8})
+    assert maze.guidance is not None and maze.goal_xy is not None
