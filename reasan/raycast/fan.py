@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import torch
 
 from reasan.errors import ReasanError
+from reasan.raycast.primitives import ray_box, ray_cylinder
 
 try:
     import warp as wp
@@ -53,54 +54,6 @@ def fan_angles_rad(num_rays: int = NUM_RAYS) -> torch.Tensor:
 
 if wp is not None:
 
-    @wp.func
-    def _ray_cylinder(ox: float, oy: float, dx: float, dy: float, cx: float, cy: float, r: float) -> float:
-        fx = ox - cx
-        fy = oy - cy
-        b = fx * dx + fy * dy
-        c = fx * fx + fy * fy - r * r
-        disc = b * b - c
-        if disc < 0.0:
-            return -1.0
-        s = wp.sqrt(disc)
-        t0 = -b - s
-        if t0 >= 0.0:
-            return t0
-        return -b + s  # inside (or behind: negative = miss)
-
-    @wp.func
-    def _ray_box(ox: float, oy: float, dx: float, dy: float, cx: float, cy: float, hx: float, hy: float,
-                 yaw: float) -> float:
-        c = wp.cos(yaw)
-        s = wp.sin(yaw)
-        px = c * (ox - cx) + s * (oy - cy)
-        py = -s * (ox - cx) + c * (oy - cy)
-        ux = c * dx + s * dy
-        uy = -s * dx + c * dy
-        t_near = float(-1.0e30)
-        t_far = float(1.0e30)
-        if wp.abs(ux) < 1.0e-12:
-            if wp.abs(px) > hx:
-                return -1.0
-        else:
-            t1 = (-hx - px) / ux
-            t2 = (hx - px) / ux
-            t_near = wp.max(t_near, wp.min(t1, t2))
-            t_far = wp.min(t_far, wp.max(t1, t2))
-        if wp.abs(uy) < 1.0e-12:
-            if wp.abs(py) > hy:
-                return -1.0
-        else:
-            t1 = (-hy - py) / uy
-            t2 = (hy - py) / uy
-            t_near = wp.max(t_near, wp.min(t1, t2))
-            t_far = wp.min(t_far, wp.max(t1, t2))
-        if t_near > t_far or t_far < 0.0:
-            return -1.0
-        if t_near >= 0.0:
-            return t_near
-        return t_far
-
     @wp.kernel
     def _fan_kernel(
         origins: wp.array3d(dtype=wp.float32), reference: wp.array2d(dtype=wp.float32),
@@ -117,19 +70,19 @@ if wp is not None:
         heading = yaw[w] + angles[r]
         dx = wp.cos(heading)
         dy = wp.sin(heading)
+        start = wp.vec3(ox, oy, oz)
+        along = wp.vec3(dx, dy, 0.0)
         best = float(1.0e30)
         best_id = int(-1)
         for k in range(num_obstacles):
             kk = kind[w, k]
             if kk < 0:
                 continue
-            if oz < 0.0 or oz > height[w, k]:
-                continue
-            t = float(-1.0)
+            t = float(-1.0)  # horizontal ray: the primitives' z slab is the height check
             if kk == 0:
-                t = _ray_cylinder(ox, oy, dx, dy, center[w, k, 0], center[w, k, 1], half[w, k, 0])
+                t = ray_cylinder(start, along, center[w, k, 0], center[w, k, 1], half[w, k, 0], height[w, k])
             else:
-                t = _ray_box(ox, oy, dx, dy, center[w, k, 0], center[w, k, 1], half[w, k, 0], half[w, k, 1], obst_yaw[w, k])
+                t = ray_box(start, along, center[w, k, 0], center[w, k, 1], half[w, k, 0], half[w, k, 1], obst_yaw[w, k], height[w, k])
             if t >= 0.0 and t < best:
                 best = t
                 best_id = k

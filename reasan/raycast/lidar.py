@@ -11,6 +11,7 @@ from __future__ import annotations
 import torch
 
 from reasan.errors import ReasanError
+from reasan.raycast.primitives import ray_box, ray_cylinder
 
 try:
     import warp as wp
@@ -22,61 +23,6 @@ except ImportError:
 LIDAR_MISS_M = 1.0e6
 
 if wp is not None:
-
-    @wp.func
-    def _slab(o: float, d: float, lo: float, hi: float, t_near: float, t_far: float) -> wp.vec2:
-        # returns updated (t_near, t_far); an empty interval is signalled by t_near > t_far
-        if wp.abs(d) < 1.0e-12:
-            if o < lo or o > hi:
-                return wp.vec2(1.0, -1.0)
-            return wp.vec2(t_near, t_far)
-        t1 = (lo - o) / d
-        t2 = (hi - o) / d
-        return wp.vec2(wp.max(t_near, wp.min(t1, t2)), wp.min(t_far, wp.max(t1, t2)))
-
-    @wp.func
-    def _first_t(t_near: float, t_far: float) -> float:
-        if t_near > t_far or t_far < 0.0:
-            return -1.0
-        if t_near >= 0.0:
-            return t_near
-        return t_far
-
-    @wp.func
-    def _ray_box3(o: wp.vec3, d: wp.vec3, cx: float, cy: float, hx: float, hy: float, yaw: float, h: float) -> float:
-        c = wp.cos(yaw)
-        s = wp.sin(yaw)
-        px = c * (o[0] - cx) + s * (o[1] - cy)
-        py = -s * (o[0] - cx) + c * (o[1] - cy)
-        ux = c * d[0] + s * d[1]
-        uy = -s * d[0] + c * d[1]
-        iv = wp.vec2(-1.0e30, 1.0e30)
-        iv = _slab(px, ux, -hx, hx, iv[0], iv[1])
-        iv = _slab(py, uy, -hy, hy, iv[0], iv[1])
-        iv = _slab(o[2], d[2], 0.0, h, iv[0], iv[1])
-        return _first_t(iv[0], iv[1])
-
-    @wp.func
-    def _ray_cylinder3(o: wp.vec3, d: wp.vec3, cx: float, cy: float, r: float, h: float) -> float:
-        fx = o[0] - cx
-        fy = o[1] - cy
-        a = d[0] * d[0] + d[1] * d[1]
-        t_near = float(-1.0e30)
-        t_far = float(1.0e30)
-        if a < 1.0e-12:  # vertical ray: inside the disc or never
-            if fx * fx + fy * fy > r * r:
-                return -1.0
-        else:
-            b = fx * d[0] + fy * d[1]
-            cc = fx * fx + fy * fy - r * r
-            disc = b * b - a * cc
-            if disc < 0.0:
-                return -1.0
-            sq = wp.sqrt(disc)
-            t_near = (-b - sq) / a
-            t_far = (-b + sq) / a
-        iv = _slab(o[2], d[2], 0.0, h, t_near, t_far)
-        return _first_t(iv[0], iv[1])
 
     @wp.kernel
     def _lidar_kernel(
@@ -101,9 +47,9 @@ if wp is not None:
                 continue
             t = float(-1.0)
             if kk == 0:
-                t = _ray_cylinder3(o, d, center[w, k, 0], center[w, k, 1], half[w, k, 0], height[w, k])
+                t = ray_cylinder(o, d, center[w, k, 0], center[w, k, 1], half[w, k, 0], height[w, k])
             else:
-                t = _ray_box3(o, d, center[w, k, 0], center[w, k, 1], half[w, k, 0], half[w, k, 1], obst_yaw[w, k], height[w, k])
+                t = ray_box(o, d, center[w, k, 0], center[w, k, 1], half[w, k, 0], half[w, k, 1], obst_yaw[w, k], height[w, k])
             if t >= 0.0 and t < best:
                 best = t
         if best >= 1.0e29:

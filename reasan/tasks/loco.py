@@ -350,7 +350,7 @@ class LocoEnv(BatchedEnv):
 
     # -- resets and events ---------------------------------------------------------------------------
     def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float]:
-        cfg, dr, k = self.cfg, self.cfg.domain_rand, int(env_ids.numel())
+        dr, k = self.cfg.domain_rand, int(env_ids.numel())
         log = self._update_levels(env_ids)
         sim = self.sim
         sim.reset(env_ids)

@@ -24,29 +24,11 @@ def random_obstacles(rng: np.random.Generator, k: int):
     return kind, center, half, yaw, height
 
 
-def mujoco_scene(kind, center, half, yaw, height) -> tuple[mujoco.MjModel, mujoco.MjData]:
-    spec = mujoco.MjSpec()
-    for i in range(len(kind)):
-        geom = spec.worldbody.add_geom()
-        if kind[i] == 0:
-            geom.type = mujoco.mjtGeom.mjGEOM_CYLINDER
-            geom.size = [half[i, 0], height[i] / 2, 0]
-        else:
-            geom.type = mujoco.mjtGeom.mjGEOM_BOX
-            geom.size = [half[i, 0], half[i, 1], height[i] / 2]
-            geom.quat = [math.cos(yaw[i] / 2), 0, 0, math.sin(yaw[i] / 2)]
-        geom.pos = [center[i, 0], center[i, 1], height[i] / 2]
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    return model, data
-
-
 def as_batch(*arrays):
     return [torch.as_tensor(a, dtype=torch.float32)[None] for a in arrays]
 
 
-def test_fan_matches_mj_multiray_on_10800_rays():
+def test_fan_matches_mj_multiray_on_10800_rays(mujoco_scene):
     rng = np.random.default_rng(0)
     kind, center, half, yaw, height = random_obstacles(rng, 40)
     model, data = mujoco_scene(kind, center, half, yaw, height)
@@ -77,7 +59,7 @@ def test_fan_matches_mj_multiray_on_10800_rays():
     assert n_hit > 1000 and n_miss > 1000, "the sample must hold both hits and misses"
 
 
-def test_moved_obstacles_agree_after_update():
+def test_moved_obstacles_agree_after_update(mujoco_scene):
     rng = np.random.default_rng(1)
     kind, center, half, yaw, height = random_obstacles(rng, 10)
     origin = torch.tensor([[[0.0, 0.0, 0.2]]])

@@ -15,24 +15,6 @@ MOUNT = (0.249, 0.0, 0.135)
 MAX_RANGE_M = 10.0
 
 
-def scene(kind, center, half, yaw, height, with_floor=True):
-    spec = mujoco.MjSpec()
-    if with_floor:
-        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1])
-    for i in range(len(kind)):
-        g = spec.worldbody.add_geom()
-        if kind[i] == 0:
-            g.type, g.size = mujoco.mjtGeom.mjGEOM_CYLINDER, [half[i, 0], height[i] / 2, 0]
-        else:
-            g.type, g.size = mujoco.mjtGeom.mjGEOM_BOX, [half[i, 0], half[i, 1], height[i] / 2]
-            g.quat = [math.cos(yaw[i] / 2), 0, 0, math.sin(yaw[i] / 2)]
-        g.pos = [center[i, 0], center[i, 1], height[i] / 2]
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    return model, data
-
-
 def quat_mul(a, b):
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
@@ -40,7 +22,7 @@ def quat_mul(a, b):
                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
-def test_lidar_matches_mj_multiray_on_12000_rays():
+def test_lidar_matches_mj_multiray_on_12000_rays(mujoco_scene):
     rng = np.random.default_rng(0)
     k = 30
     kind = rng.integers(0, 2, k)
@@ -48,7 +30,7 @@ def test_lidar_matches_mj_multiray_on_12000_rays():
     half = np.where(kind[:, None] == 0, rng.uniform(0.1, 0.4, (k, 1)).repeat(2, 1), rng.uniform(0.1, 0.6, (k, 2)))
     yaw = np.where(kind == 1, rng.uniform(-math.pi, math.pi, k), 0.0)
     height = rng.uniform(0.3, 1.5, k)
-    model, data = scene(kind, center, half, yaw, height)
+    model, data = mujoco_scene(kind, center, half, yaw, height, floor=True)
     geoms = lambda a: torch.as_tensor(a, dtype=torch.float32)[None]  # noqa: E731
     dirs = rng.normal(size=(6000, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
@@ -59,7 +41,7 @@ def test_lidar_matches_mj_multiray_on_12000_rays():
             box = int(np.flatnonzero(kind == 1)[0])
             base = np.array([center[box, 0] - MOUNT[0], center[box, 1], 0.1])
             height[box] = 1.0
-            model, data = scene(kind, center, half, yaw, height)
+            model, data = mujoco_scene(kind, center, half, yaw, height, floor=True)
         tilt = [math.cos(0.1), math.sin(0.1), 0, 0]
         heading = [math.cos(0.4), 0, 0, math.sin(0.4)]
         quat = quat_mul(heading, tilt) if trial == 0 else np.array([1.0, 0, 0, 0])
