@@ -76,6 +76,9 @@ class Trainer:
         self.task, self.env_cfg, self.agent_cfg, self.env = task, env_cfg, agent_cfg, env
         self.run_dir = Path(run_dir)
         self.device = device
+        if agent_cfg.ppo.num_mini_batches > env.num_envs:  # recurrent mini-batches are groups of whole envs
+            raise ReasanError(f"agent.ppo.num_mini_batches={agent_cfg.ppo.num_mini_batches} needs at least that many "
+                              f"envs, got {env.num_envs}; raise --num-envs or lower agent.ppo.num_mini_batches")
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints whole model reprs at construction
             self.runner = ReasanRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
         self.alg = self.runner.alg

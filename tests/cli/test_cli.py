@@ -192,3 +192,26 @@ def test_train_killed_with_sigterm_saves_and_resumes(tmp_path):
     assert torch.load(saved[-1], weights_only=False)["iter"] >= 1
     train_cli.main(["loco", "--resume", str(run), "--max-iterations", "1", "--num-envs", "4"])
     assert max(int(p.stem.split("_")[1]) for p in run.glob("model_*.pt")) > int(saved[-1].stem.split("_")[1])
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
+def test_train_warp_backend_without_cuda(capsys):
+    msg = user_error(train_cli.main, ["loco", "--backend", "warp", "--num-envs", "2"], capsys)
+    assert "no CUDA device" in msg and "--backend cpu" in msg
+
+
+def test_checkpoint_moves_between_backends(checkpoint_path, tmp_path):
+    """A cpu-backend checkpoint resumes on the warp backend (warp's CPU device here): models are shared."""
+    pytest.importorskip("mujoco_warp")
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copy(checkpoint_path, run / checkpoint_path.name)
+    start = torch.load(checkpoint_path, weights_only=False)["iter"]
+    train_cli.main(["loco", "--resume", str(run), "--backend", "warp", "--set", "env.sim_device=cpu",
+                    "--num-envs", "4", "--max-iterations", "1", "--set", "agent.num_steps_per_env=4"])
+    assert (run / f"model_{start + 1}.pt").is_file()
+
+
+def test_train_more_mini_batches_than_envs(capsys):
+    msg = user_error(train_cli.main, ["loco", "--num-envs", "2", "--set", "agent.ppo.num_mini_batches=4"], capsys)
+    assert "num_mini_batches=4" in msg and "--num-envs" in msg

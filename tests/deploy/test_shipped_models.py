@@ -1,0 +1,28 @@
+"""Every shipped model under models/: its ONNX matches its torch weights, and its card says how it was made."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from reasan.deploy.export import PARITY_TOLERANCE, rollout_parity
+from reasan.deploy.policy import build_actor
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
+SHIPPED = sorted(p for p in MODELS.glob("*") if (p / "policy.onnx").is_file())
+CARD_KEYS = {"module", "task", "date", "iterations", "env_steps", "trained_on", "training_minutes", "gpu_minutes",
+             "evaluation", "config", "interface"}
+
+
+@pytest.mark.skipif(not SHIPPED, reason="no shipped models yet")
+@pytest.mark.parametrize("model_dir", SHIPPED, ids=lambda p: p.name)
+def test_shipped_onnx_matches_weights_and_has_card(model_dir):
+    import torch
+
+    weights = torch.load(model_dir / "policy.pt", map_location="cpu", weights_only=False)
+    actor = build_actor(weights["infos"], weights["actor_state_dict"])
+    error = rollout_parity(actor, model_dir / "policy.onnx", weights["infos"]["obs_dims"]["actor"])
+    assert error <= PARITY_TOLERANCE
+    card = json.loads((model_dir / "card.json").read_text())
+    assert CARD_KEYS <= set(card)
+    assert card["iterations"] == weights["iter"] + 1
