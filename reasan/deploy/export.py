@@ -20,29 +20,33 @@ PARITY_TOLERANCE = 1e-5
 """Max abs difference allowed between torch and ONNX Runtime over a rollout."""
 
 
+STATE_INPUTS = ("h_in", "c_in")
+
+
 def export_onnx(actor, path: Path, metadata: dict) -> None:
-    """Write the actor's deterministic recurrent step as ONNX with a dynamic batch axis."""
+    """Write the actor's deterministic recurrent step as ONNX with a dynamic batch axis.
+
+    Inputs are the wrapper's observation tensors (batch first) and h_in, c_in (num_layers, batch, hidden)."""
     wrapper = actor.as_onnx().eval().cpu()
-    batch = {0: "batch"}
-    state = {1: "batch"}
+    axes = {name: ({1: "batch"} if name in STATE_INPUTS else {0: "batch"}) for name in wrapper.input_names}
+    axes.update({name: ({1: "batch"} if name in ("h_out", "c_out") else {0: "batch"}) for name in wrapper.output_names})
     with warnings.catch_warnings():  # the TorchScript exporter warns about deprecation and LSTM batch sizes
         warnings.simplefilter("ignore")
-        torch.onnx.export(
-            wrapper, wrapper.get_dummy_inputs(), str(path), input_names=wrapper.input_names,
-            output_names=wrapper.output_names, opset_version=17, dynamo=False,
-            dynamic_axes={"obs": batch, "h_in": state, "c_in": state, "actions": batch, "h_out": state, "c_out": state},
-        )
+        torch.onnx.export(wrapper, wrapper.get_dummy_inputs(), str(path), input_names=wrapper.input_names,
+                          output_names=wrapper.output_names, opset_version=17, dynamo=False, dynamic_axes=axes)
     model = onnx.load(str(path))
     entry = model.metadata_props.add()
     entry.key, entry.value = METADATA_KEY, json.dumps(metadata)
     onnx.save(model, str(path))
 
 
-def rollout_parity(actor, onnx_path: Path, obs_dim: int, steps: int = 50, batch: int = 4, seed: int = 0) -> float:
+def rollout_parity(actor, onnx_path: Path, steps: int = 50, batch: int = 4, seed: int = 0) -> float:
     """Max abs difference of actions and hidden states between the torch actor and ONNX Runtime
-    over ``steps`` recurrent steps on random observations."""
+    over ``steps`` recurrent steps on random observations (every non-state input of the wrapper)."""
     session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     wrapper = actor.as_onnx().eval().cpu()
+    dims = {name: int(x.shape[-1]) for name, x in zip(wrapper.input_names, wrapper.get_dummy_inputs())
+            if name not in STATE_INPUTS}
     rng = np.random.default_rng(seed)
     hidden = np.zeros((wrapper.num_layers, batch, wrapper.hidden_size), np.float32)
     h_t, c_t = torch.from_numpy(hidden), torch.from_numpy(hidden)
@@ -50,9 +54,9 @@ def rollout_parity(actor, onnx_path: Path, obs_dim: int, steps: int = 50, batch:
     worst = 0.0
     with torch.inference_mode():
         for _ in range(steps):
-            obs = rng.standard_normal((batch, obs_dim)).astype(np.float32)
-            a_t, h_t, c_t = wrapper(torch.from_numpy(obs), h_t, c_t)
-            a_o, h_o, c_o = session.run(None, {"obs": obs, "h_in": h_o, "c_in": c_o})
+            feeds = {name: rng.standard_normal((batch, dim)).astype(np.float32) for name, dim in dims.items()}
+            a_t, h_t, c_t = wrapper(*(torch.from_numpy(v) for v in feeds.values()), h_t, c_t)
+            a_o, h_o, c_o = session.run(None, {**feeds, "h_in": h_o, "c_in": c_o})
             worst = max(worst, *(float(np.abs(x.numpy() - y).max()) for x, y in ((a_t, a_o), (h_t, h_o), (c_t, c_o))))
     return worst
 
@@ -77,7 +81,7 @@ def export_run(run: Path, out_dir: Path) -> dict:
     }
     onnx_path = out_dir / "policy.onnx"
     export_onnx(actor, onnx_path, metadata)
-    error = rollout_parity(actor, onnx_path, metadata["obs_dim"])
+    error = rollout_parity(actor, onnx_path)
     if error > PARITY_TOLERANCE:
         raise ReasanError(f"ONNX and torch differ by {error:.2e} > {PARITY_TOLERANCE:g} over a 50-step rollout; export rejected")
     weights = {"actor_state_dict": actor.state_dict(), "iter": int(ckpt["iter"]),

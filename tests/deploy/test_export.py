@@ -62,7 +62,7 @@ def test_onnx_io_and_dynamic_batch(exported):
 def test_rollout_parity_direct(exported, checkpoint_path):
     ckpt = load_checkpoint(checkpoint_path)
     actor = build_actor(ckpt["infos"], ckpt["actor_state_dict"])
-    err = rollout_parity(actor, exported / "policy.onnx", 45, steps=50)
+    err = rollout_parity(actor, exported / "policy.onnx", steps=50)
     assert err <= PARITY_TOLERANCE == 1e-5
 
 

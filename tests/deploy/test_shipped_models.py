@@ -21,7 +21,7 @@ def test_shipped_onnx_matches_weights_and_has_card(model_dir):
 
     weights = torch.load(model_dir / "policy.pt", map_location="cpu", weights_only=False)
     actor = build_actor(weights["infos"], weights["actor_state_dict"])
-    error = rollout_parity(actor, model_dir / "policy.onnx", weights["infos"]["obs_dims"]["actor"])
+    error = rollout_parity(actor, model_dir / "policy.onnx")
     assert error <= PARITY_TOLERANCE
     card = json.loads((model_dir / "card.json").read_text())
     assert CARD_KEYS <= set(card)
