@@ -48,7 +48,10 @@ class Policy:
 
 
 class TorchPolicy(Policy):
-    def __init__(self, path: Path, batch: int = 1):
+    """A checkpoint's actor on ``device`` with one LSTM state per batch row (also the frozen lower module
+    inside an env: reset the rows of the worlds that reset)."""
+
+    def __init__(self, path: Path, batch: int = 1, device: str | torch.device = "cpu"):
         from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
 
         path = latest_checkpoint(path)
@@ -58,13 +61,14 @@ class TorchPolicy(Policy):
         self.family = infos["family"]
         self.obs_dim = infos["obs_dims"]["actor"]
         self.num_actions = infos["num_actions"]
-        self.actor = build_actor(infos, ckpt["actor_state_dict"]).as_onnx().eval()
-        hidden = self.actor.hidden_size
-        self.h = torch.zeros(self.actor.num_layers, batch, hidden)
+        self.device = torch.device(device)
+        self.actor = build_actor(infos, ckpt["actor_state_dict"]).as_onnx().eval().to(self.device)
+        self.h = torch.zeros(self.actor.num_layers, batch, self.actor.hidden_size, device=self.device)
         self.c = torch.zeros_like(self.h)
 
     @torch.inference_mode()  # the states were made in inference mode by act()
     def reset(self, mask: torch.Tensor | None = None) -> None:
+        """Zero the LSTM state of the rows in ``mask`` (bool (B,) or indices), or of all rows."""
         if mask is None:
             self.h.zero_(), self.c.zero_()
         else:
@@ -73,7 +77,7 @@ class TorchPolicy(Policy):
 
     @torch.inference_mode()
     def act(self, obs: torch.Tensor) -> torch.Tensor:
-        actions, self.h, self.c = self.actor(obs.float().cpu(), self.h, self.c)
+        actions, self.h, self.c = self.actor(obs.float().to(self.device), self.h, self.c)
         return actions
 
 
@@ -112,8 +116,9 @@ class OnnxPolicy(Policy):
         return torch.from_numpy(actions)
 
 
-def load_policy(path: Path, batch: int = 1) -> Policy:
-    """An OnnxPolicy for .onnx files, else a TorchPolicy from a checkpoint, policy.pt or run folder."""
+def load_policy(path: Path, batch: int = 1, device: str | torch.device = "cpu") -> Policy:
+    """An OnnxPolicy for .onnx files (CPU), else a TorchPolicy on ``device`` from a checkpoint, policy.pt
+    or run folder."""
     path = Path(path)
     if path.is_dir() and (path / "policy.onnx").is_file():
         path = path / "policy.onnx"
@@ -121,4 +126,4 @@ def load_policy(path: Path, batch: int = 1) -> Policy:
         return OnnxPolicy(path, batch)
     if not path.exists():
         raise ReasanError(f"policy {str(path)!r} not found; give a .onnx file, a checkpoint or a run folder")
-    return TorchPolicy(path, batch)
+    return TorchPolicy(path, batch, device)
