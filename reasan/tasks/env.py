@@ -68,6 +68,13 @@ class BatchedEnv(VecEnv, abc.ABC):
     def _observations(self) -> TensorDict:
         """Observation groups (actor, critic) of the current state."""
 
+    def state_dict(self) -> dict:
+        """Curriculum state worth keeping in checkpoints (none by default)."""
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore what ``state_dict`` returned."""
+
     def _combine_rewards(self, terms: dict[str, tuple[float, torch.Tensor]], terminated: torch.Tensor) -> torch.Tensor:
         """Weighted sum times step_dt; tasks override to clip or add terms after clipping."""
         total = torch.zeros(self.num_envs, device=self.device)

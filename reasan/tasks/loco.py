@@ -190,6 +190,7 @@ class LocoEnv(BatchedEnv):
         self.spawn_xy = torch.zeros(n, 2, device=dev)
         self.gait_terms_on = False
         self._randomize_robots()
+        self._refresh_kinematics()
         self.reset()
 
     def _init_constants(self) -> None:
@@ -254,6 +255,7 @@ class LocoEnv(BatchedEnv):
     def _update_state(self) -> None:
         self._refresh_kinematics()
         self._update_feet()
+        self._died, self._died_reasons = self._compute_died()
 
     def _refresh_kinematics(self) -> None:
         """Frames, joint states, contacts and foot sensors from the sim (no timers advanced)."""
@@ -323,14 +325,12 @@ class LocoEnv(BatchedEnv):
                 "feet_air_time": (w.feet_air_time, lambda: R.feet_air_time(self.last_air_time_s, self.first_contact,
                                                                         cfg.air_time_threshold_s, moving)),
             }
-        self._died = self._compute_died()
         return {name: (weight, fn()) for name, (weight, fn) in terms.items() if weight != 0.0}
 
-    def _compute_died(self) -> torch.Tensor:
+    def _compute_died(self) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         base_hit = self.base_contact_force_n > self.cfg.base_contact_threshold_n
         tipped = -self.projected_gravity[:, 2] < self.cfg.min_upright_gravity_z
-        self._died_reasons = {"base_contact": base_hit, "tilt": tipped}
-        return base_hit | tipped
+        return base_hit | tipped, {"base_contact": base_hit, "tilt": tipped}
 
     def _terminations(self) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         return self._died, self._died_reasons
@@ -380,12 +380,11 @@ class LocoEnv(BatchedEnv):
 
     def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float]:
         cur = self.cfg.curriculum
-        if hasattr(self, "base_pos_w"):
-            walked = torch.linalg.vector_norm(self.base_pos_w[env_ids, :2] - self.spawn_xy[env_ids], dim=1)
-            level = self.levels[env_ids] + (walked > cur.promote_distance_m).long() - (walked < cur.demote_distance_m).long()
-            beyond = level >= cur.num_levels
-            random_level = torch.randint(0, cur.num_levels, level.shape, generator=self.generator, device=self.device)
-            self.levels[env_ids] = torch.where(beyond, random_level, level.clamp(min=0))
+        walked = torch.linalg.vector_norm(self.base_pos_w[env_ids, :2] - self.spawn_xy[env_ids], dim=1)
+        level = self.levels[env_ids] + (walked > cur.promote_distance_m).long() - (walked < cur.demote_distance_m).long()
+        beyond = level >= cur.num_levels
+        random_level = torch.randint(0, cur.num_levels, level.shape, generator=self.generator, device=self.device)
+        self.levels[env_ids] = torch.where(beyond, random_level, level.clamp(min=0))
         mean_level = float(self.levels.float().mean())
         self.gait_terms_on = self.gait_terms_on or mean_level >= cur.gait_switch_mean_level
         return {"/curriculum/mean_level": mean_level, "/curriculum/gait_terms_on": float(self.gait_terms_on)}
@@ -443,6 +442,8 @@ class LocoEnv(BatchedEnv):
         return {"levels": self.levels.cpu(), "gait_terms_on": self.gait_terms_on}
 
     def load_state_dict(self, state: dict) -> None:
-        if state["levels"].shape == self.levels.shape:
-            self.levels.copy_(state["levels"])
-        self.gait_terms_on = bool(state["gait_terms_on"])
+        """Levels carry over when the env count is unchanged; the gait switch always does."""
+        levels = state.get("levels")
+        if levels is not None and levels.shape == self.levels.shape:
+            self.levels.copy_(levels)
+        self.gait_terms_on = bool(state.get("gait_terms_on", False))

@@ -99,8 +99,7 @@ class Trainer:
         self.start_iteration = int(ckpt["iter"]) + 1
         self.total_env_steps = int(ckpt["infos"].get("total_env_steps", 0))
         self.train_seconds = float(ckpt["infos"].get("train_seconds", 0.0))
-        if "env_state" in ckpt["infos"] and hasattr(self.env, "load_state_dict"):
-            self.env.load_state_dict(ckpt["infos"]["env_state"])
+        self.env.load_state_dict(ckpt["infos"].get("env_state", {}))
         print(f"resumed from {path} at iteration {self.start_iteration}")
 
     def save(self, iteration: int) -> Path | None:
@@ -110,8 +109,7 @@ class Trainer:
         saved["iter"] = iteration
         infos = dict(self.infos, total_env_steps=self.total_env_steps, train_seconds=self.train_seconds,
                      saved_at=datetime.datetime.now().isoformat(timespec="seconds"))
-        if hasattr(self.env, "state_dict"):
-            infos["env_state"] = self.env.state_dict()
+        infos["env_state"] = self.env.state_dict()
         saved["infos"] = infos
         path = self.run_dir / f"model_{iteration}.pt"
         save_atomic(saved, path)
