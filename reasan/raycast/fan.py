@@ -140,9 +140,14 @@ def cast_fan(
     return FanHits(dist, ids, vel)
 
 
-def normalized_rays(distance_m: torch.Tensor, clip_m: float = 3.0) -> torch.Tensor:
-    """Min over all origins and layers, clipped and divided by clip_m: (N, O, R) -> (N, R) in [0, 1]."""
-    return distance_m.amin(dim=1).clamp(max=clip_m) / clip_m
+def normalized_rays(distance_m: torch.Tensor, clip_m: float = 3.0, noise: float = 0.0,
+                    generator: torch.Generator | None = None) -> torch.Tensor:
+    """Min over all origins and layers, clipped and divided by clip_m: (N, O, R) -> (N, R) in [0, 1], plus
+    optional uniform noise U(-noise, noise) on the normalised value (the release trains with 0.05)."""
+    rays = distance_m.amin(dim=1).clamp(max=clip_m) / clip_m
+    if noise > 0.0:
+        rays = rays + noise * (2.0 * torch.rand(rays.shape, generator=generator, device=rays.device) - 1.0)
+    return rays
 
 
 def fan_origins_w(base_pos_w: torch.Tensor, base_yaw_rad: torch.Tensor,

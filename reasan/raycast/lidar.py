@@ -82,3 +82,11 @@ def cast_lidar(
         wp.from_torch(f32(half_extent_m)), wp.from_torch(f32(obstacle_yaw_rad)), wp.from_torch(f32(height_m)),
         int(kind.shape[1]), int(hit_ground), wp.from_torch(out)])
     return out
+
+
+def noisy_ranges(range_m: torch.Tensor, noise_m: float = 0.1, max_range_m: float = 10.0,
+                 generator: torch.Generator | None = None) -> torch.Tensor:
+    """The release's preprocessing of raw ranges (N, R): misses -> max_range_m, clip [0, max_range_m], then
+    + U(-noise_m, noise_m)."""
+    noise = noise_m * (2.0 * torch.rand(range_m.shape, generator=generator, device=range_m.device) - 1.0)
+    return range_m.clamp(0.0, max_range_m) + noise

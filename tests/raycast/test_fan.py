@@ -104,3 +104,12 @@ def test_fan_origins_follow_yaw():
     base = torch.tensor([[1.0, 2.0, 0.3]])
     origins = fan_origins_w(base, torch.tensor([math.pi / 2]), offsets_xy_m=((0.3, 0.0),), layer_heights_m=(0.0, 0.1))
     assert torch.allclose(origins[0], torch.tensor([[1.0, 2.3, 0.3], [1.0, 2.3, 0.4]]), atol=1e-6)
+
+
+def test_normalized_ray_noise_is_bounded_and_seeded():
+    dist = torch.full((2, 3, 180), 1.5)
+    clean = normalized_rays(dist)
+    noisy = normalized_rays(dist, noise=0.05, generator=torch.Generator().manual_seed(0))
+    again = normalized_rays(dist, noise=0.05, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(noisy, again)
+    assert float((noisy - clean).abs().max()) <= 0.05 and float((noisy - clean).abs().max()) > 0.01

@@ -75,3 +75,11 @@ def test_ground_only_range_is_height_over_sine():
                      zeros2, zeros1, zeros1)
     assert abs(float(out[0, 0]) - (0.3 + MOUNT[2]) / math.sin(0.3)) < 1e-4
     assert float(out[0, 1]) == LIDAR_MISS_M
+
+
+def test_noisy_ranges_clip_misses_and_stay_within_noise():
+    from reasan.raycast.lidar import noisy_ranges
+
+    raw = torch.tensor([[0.5, 2.0, LIDAR_MISS_M]])
+    out = noisy_ranges(raw, noise_m=0.1, max_range_m=10.0, generator=torch.Generator().manual_seed(0))
+    assert float((out - torch.tensor([[0.5, 2.0, 10.0]])).abs().max()) <= 0.1
