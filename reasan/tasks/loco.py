@@ -196,6 +196,7 @@ class LocoEnv(BatchedEnv):
     def _init_constants(self) -> None:
         dev, sim, model = self.device, self.sim, self.sim.model
         self.default_joint_pos = torch.tensor(go2.DEFAULT_JOINT_POS_RAD, dtype=torch.float32, device=dev)
+        self._gravity_dir_w = torch.tensor([0.0, 0.0, -1.0], device=dev).expand(self.num_envs, 3)
         self.action_scales = torch.tensor(go2.action_scales(), dtype=torch.float32, device=dev)
         self.soft_limits = torch.tensor(go2.soft_joint_limits_rad(model), dtype=torch.float32, device=dev)
         self._qpos_idx = torch.as_tensor(sim.joints.qpos_index, device=dev)
@@ -265,8 +266,7 @@ class LocoEnv(BatchedEnv):
         self.base_quat_w = qpos[:, 3:7]
         self.base_lin_vel_b = quat_rotate_inverse(self.base_quat_w, qvel[:, 0:3])
         self.base_ang_vel_b = qvel[:, 3:6]
-        gravity = torch.tensor([0.0, 0.0, -1.0], device=self.device).expand(self.num_envs, 3)
-        self.projected_gravity = quat_rotate_inverse(self.base_quat_w, gravity)
+        self.projected_gravity = quat_rotate_inverse(self.base_quat_w, self._gravity_dir_w)
         self.joint_pos = qpos[:, self._qpos_idx]
         self.joint_vel = qvel[:, self._dof_idx]
         self.torque = sim.applied_torque.float()
