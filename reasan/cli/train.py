@@ -16,7 +16,7 @@ import torch
 from reasan import config
 from reasan.cli import user_errors
 from reasan.errors import ReasanError
-from reasan.policies.agent import AgentCfg
+from reasan.policies.agent import AgentCfg, agent_cfg_type
 from reasan.tasks.registry import TASKS, get_task
 from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
 
@@ -57,7 +57,7 @@ def resolve_cfg(args) -> tuple[TrainCfg, Path | None]:
         infos = load_checkpoint(resume_path)["infos"]
         if infos["task"] == task.name:  # continue with the run's own config; the CLI overrides still apply
             cfg = TrainCfg(env=config.from_dict(type(cfg.env), infos["env_cfg"]),
-                           agent=config.from_dict(AgentCfg, infos["agent_cfg"]))
+                           agent=config.from_dict(agent_cfg_type(infos["agent_cfg"]), infos["agent_cfg"]))
     config.apply_overrides(cfg, args.overrides)
     if args.num_envs is not None:
         cfg.env.num_envs = args.num_envs

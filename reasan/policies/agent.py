@@ -1,4 +1,5 @@
-"""PPO agent configs for rsl-rl-lib: recurrent actor-critic (LSTM 256 + MLP 512-256-128, ELU)."""
+"""PPO agent configs for rsl-rl-lib: recurrent actor-critic (LSTM 256 + MLP 512-256-128, ELU); the ray
+variant (shield, navigation) adds circular-CNN encoders for the ray groups (facts section 6)."""
 
 from __future__ import annotations
 
@@ -58,3 +59,42 @@ class AgentCfg:
             "actor": actor, "critic": dict(model), "algorithm": algorithm, "logger": "tensorboard",
             "check_for_nan": True,
         }
+
+
+@dataclass
+class RayEncoderCfg:
+    """CircularRayEncoder arguments (reasan.policies.ray_model)."""
+
+    conv_channels: tuple[int, ...] = (4, 8, 16)
+    kernels: tuple[int, ...] = (5, 3, 3)
+    pools: tuple[int, ...] = (2, 2, 3)
+    mlp_dims: tuple[int, ...] = (256, 256)
+    out_dim: int = 64
+
+
+ACTOR_OBS_GROUPS = ("proprio", "rays")
+CRITIC_OBS_GROUPS = ("proprio", "priv", "critic_rays")
+
+
+@dataclass
+class RayAgentCfg(AgentCfg):
+    """Shield / navigation agent: the actor sees (proprio, rays), the critic (proprio, priv, critic_rays)."""
+
+    save_interval: int = 100
+    actor_rays: RayEncoderCfg = field(default_factory=RayEncoderCfg)
+    critic_rays: RayEncoderCfg = field(default_factory=lambda: RayEncoderCfg(
+        conv_channels=(8, 16, 32), mlp_dims=(512, 512), out_dim=128))
+    ppo: PpoCfg = field(default_factory=lambda: PpoCfg(num_mini_batches=8, entropy_coef=0.01, desired_kl=0.005))
+
+    def to_rsl_rl(self) -> dict:
+        cfg = super().to_rsl_rl()
+        ray_model = "reasan.policies.ray_model:RayRNNModel"
+        cfg["actor"] |= {"class_name": ray_model, "ray_groups": ["rays"], "ray_encoder": vars(self.actor_rays)}
+        cfg["critic"] |= {"class_name": ray_model, "ray_groups": ["critic_rays"], "ray_encoder": vars(self.critic_rays)}
+        cfg["obs_groups"] = {"actor": list(ACTOR_OBS_GROUPS), "critic": list(CRITIC_OBS_GROUPS)}
+        return cfg
+
+
+def agent_cfg_type(agent_cfg: dict) -> type[AgentCfg]:
+    """The config class a checkpoint's saved agent_cfg dict belongs to."""
+    return RayAgentCfg if "actor_rays" in agent_cfg else AgentCfg
