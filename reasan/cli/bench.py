@@ -1,8 +1,10 @@
-"""reasan-bench sim: env-steps/s of the loco task (physics only, + policy inference, + PPO training)."""
+"""reasan-bench sim|raycast|pipeline: env-steps/s of the loco task (physics only, + policy inference, + PPO
+training); ray-casting ms per call; deployed-pipeline latency per 50 Hz tick and module on one CPU core."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import tempfile
@@ -14,7 +16,7 @@ import torch
 from reasan.cli import user_errors
 from reasan.errors import ReasanError
 
-TARGETS = ("sim", "raycast")
+TARGETS = ("sim", "raycast", "pipeline")
 
 
 def _rate(fn, steps: int, num_envs: int) -> float:
@@ -109,6 +111,137 @@ def bench_raycast(num_worlds: int, device: str, num_obstacles: int = 40) -> dict
     return {"num_worlds": n, "fan_ms": fan, "lidar_ms": lidar, "binning_ms": _ms_per_call(binning, device)}
 
 
+PIPELINE_OBS_DIMS = {
+    "loco": {"actor": 45, "critic": 88},
+    "shield": {"proprio": 12, "priv": 6, "rays": 180, "critic_rays": 540},
+    "nav": {"proprio": 11, "priv": 5, "rays": 180, "critic_rays": 540},
+}
+PIPELINE_NUM_ACTIONS = {"loco": 12, "shield": 3, "nav": 3}
+
+
+def random_policy_onnx(family: str, path: Path, env_cfg: dict | None = None, seed: int = 0) -> Path:
+    """A random-weight actor of the release's size (default agent config) exported with full metadata;
+    ``env_cfg`` names its lower modules (loco_model, shield_model)."""
+    from reasan import config
+    from reasan.deploy.export import export_onnx
+    from reasan.deploy.metadata import ROBOT_METADATA
+    from reasan.deploy.policy import build_actor
+    from reasan.policies.agent import AgentCfg, RayAgentCfg
+
+    agent = AgentCfg() if family == "loco" else RayAgentCfg()
+    infos = {"reasan": 1, "task": family, "family": family, "env_cfg": env_cfg or {}, "agent_cfg": config.to_dict(agent),
+             "obs_dims": PIPELINE_OBS_DIMS[family], "num_actions": PIPELINE_NUM_ACTIONS[family]}
+    torch.manual_seed(seed)
+    actor = build_actor(infos, None)
+    obs_dim = 45 if family == "loco" else PIPELINE_OBS_DIMS[family]["proprio"] + 180
+    metadata = {"task": family, "family": family, "iteration": 0, "obs_dim": obs_dim,
+                "num_actions": infos["num_actions"], "rnn_hidden_dim": agent.model.rnn_hidden_dim,
+                "random_weights": True, **ROBOT_METADATA[family](infos)}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    export_onnx(actor, path, metadata)
+    return path
+
+
+def random_estimator_onnx(path: Path, variant: str = "main") -> Path:
+    """reasan.estimator's network (random weights) exported as estimator.onnx with its metadata."""
+    from reasan.estimator.export import estimator_metadata, export_onnx
+    from reasan.estimator.model import build_estimator
+
+    torch.manual_seed(0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    metadata = {**estimator_metadata(variant, 0, None), "random_weights": True}
+    export_onnx(build_estimator(variant), path, metadata)
+    return path
+
+
+def _pipeline_models(models_dir: Path, tmp: Path) -> tuple[dict[str, Path], dict[str, str]]:
+    """Each module's ONNX: the one in models_dir where it exists, else a random-weight one in tmp."""
+    from reasan.deploy.pipeline import ESTIMATOR_FILE, POLICY_FILE
+
+    paths, sources = {}, {}
+    for module in ("loco", "shield", "nav"):
+        shipped = models_dir / module / POLICY_FILE
+        if shipped.is_file():
+            paths[module], sources[module] = shipped, str(shipped)
+            continue
+        lower = {f"{m}_model": str(paths[m].parent) for m in ("loco", "shield") if m in paths and m != module}
+        paths[module] = random_policy_onnx(module, tmp / module / POLICY_FILE, lower)
+        sources[module] = "random weights (temp)"
+    shipped = models_dir / "estimator" / ESTIMATOR_FILE
+    if shipped.is_file():
+        paths["estimator"], sources["estimator"] = shipped, str(shipped)
+    else:
+        paths["estimator"] = random_estimator_onnx(tmp / "estimator" / ESTIMATOR_FILE)
+        sources["estimator"] = "random weights (temp)"
+    return paths, sources
+
+
+def bench_pipeline(models_dir: Path, ticks: int, warmup: int, cpu: int | None) -> dict:
+    """ms per 50 Hz tick of each module and of four chains, ONNX Runtime with one thread, pinned to one core."""
+    import numpy as np
+    import onnxruntime as ort
+
+    from reasan.deploy.pipeline import Pipeline, Sensors
+
+    allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    core = cpu if cpu is not None else (allowed[-1] if allowed else None)
+    if core is not None and allowed and core not in allowed:
+        raise ReasanError(f"--cpu {core} is not available to this process; allowed cores: {allowed}")
+    rng = np.random.default_rng(0)
+    sensors = [Sensors(gyro=rng.normal(0, 0.5, 3), gravity=np.array([0.0, 0.0, -1.0]) + rng.normal(0, 0.05, 3),
+                       joint_pos=rng.normal(0, 0.3, 12), joint_vel=rng.normal(0, 2, 12), rays=rng.uniform(0, 1, 180),
+                       lidar_grid=rng.uniform(0, 3, (30, 180)), goal=rng.normal(0, 4, 2), command=rng.uniform(-1, 1, 3))
+               for _ in range(16)]
+    with tempfile.TemporaryDirectory() as tmp:
+        paths, sources = _pipeline_models(Path(models_dir), Path(tmp))
+        chains = {
+            "loco": dict(loco=paths["loco"]),
+            "shield+loco (GT rays)": dict(loco=paths["loco"], shield=paths["shield"]),
+            "nav+shield+loco (GT rays)": dict(loco=paths["loco"], shield=paths["shield"], nav=paths["nav"]),
+            "estimator+nav+shield+loco": dict(loco=paths["loco"], shield=paths["shield"], nav=paths["nav"],
+                                              estimator=paths["estimator"]),
+        }
+        if core is not None:
+            os.sched_setaffinity(0, {core})
+        try:
+            results, module_ms = {}, {}
+            for name, kwargs in chains.items():
+                pipe = Pipeline(num_threads=1, **kwargs)
+                for i in range(warmup):
+                    pipe.tick(sensors[i % len(sensors)])
+                total, per_module = [], {}
+                for i in range(ticks):
+                    start = time.perf_counter()
+                    out = pipe.tick(sensors[i % len(sensors)])
+                    total.append((time.perf_counter() - start) * 1e3)
+                    for m, ms in out.timings_ms.items():
+                        per_module.setdefault(m, []).append(ms)
+                results[name] = total
+                module_ms = per_module  # the last chain runs every module
+        finally:
+            if allowed:
+                os.sched_setaffinity(0, set(allowed))
+    stats = lambda xs: {"median_ms": float(np.median(xs)), "p99_ms": float(np.percentile(xs, 99))}  # noqa: E731
+    return {
+        "cpu": f"core {core} of {len(allowed) or os.cpu_count()} ({platform.processor() or platform.machine()})",
+        "onnxruntime": ort.__version__, "intra_op_threads": 1, "ticks": ticks, "warmup": warmup,
+        "modules": {m: {"model": sources[m], **stats(module_ms[m])} for m in ("estimator", "nav", "shield", "loco")},
+        "chains": {name: stats(xs) for name, xs in results.items()},
+    }
+
+
+def print_pipeline(r: dict) -> None:
+    print(f"pipeline latency per 50 Hz tick: ONNX Runtime {r['onnxruntime']}, 1 intra-op thread, pinned to {r['cpu']}; "
+          f"{r['ticks']} ticks after {r['warmup']} warm-up")
+    print(f"{'module / chain':<32} {'median ms':>10} {'p99 ms':>8}  model")
+    for m, s in r["modules"].items():
+        print(f"{m:<32} {s['median_ms']:>10.3f} {s['p99_ms']:>8.3f}  {s['model']}")
+    for name, s in r["chains"].items():
+        print(f"{'chain ' + name:<32} {s['median_ms']:>10.3f} {s['p99_ms']:>8.3f}")
+    print("module rows: the module's inference inside the full chain; chain rows: a whole tick "
+          "(observation building, checks and every module)")
+
+
 @user_errors
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="reasan-bench", description=__doc__)
@@ -121,9 +254,24 @@ def main(argv=None) -> None:
     p.add_argument("--train-iterations", type=int, default=2)
     p.add_argument("--num-worlds", type=int, nargs="+", default=None, help="raycast: worlds per call "
                                                                            "(default 4096 on cuda, 256 on cpu)")
+    p.add_argument("--models-dir", type=Path, default=Path("models"), help="pipeline: folder of exported modules "
+                   "(missing ones are replaced by random-weight models)")
+    p.add_argument("--ticks", type=int, default=500, help="pipeline: timed ticks per chain")
+    p.add_argument("--warmup", type=int, default=50, help="pipeline: untimed ticks first")
+    p.add_argument("--cpu", type=int, default=None, help="pipeline: core to pin to (default: the last allowed one)")
+    p.add_argument("--out", type=Path, default=None, help="pipeline: also write the figures to this JSON file")
     args = p.parse_args(argv)
     if args.target not in TARGETS:
         raise ReasanError(f"unknown benchmark {args.target!r}; valid: {', '.join(TARGETS)}")
+    if args.target == "pipeline":
+        if args.ticks < 1 or args.warmup < 0:
+            raise ReasanError("--ticks must be at least 1 and --warmup at least 0")
+        r = bench_pipeline(args.models_dir, args.ticks, args.warmup, args.cpu)
+        print_pipeline(r)
+        if args.out is not None:
+            args.out.write_text(json.dumps(r, indent=2) + "\n")
+            print(f"wrote {args.out}")
+        return
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     if args.target == "raycast":
         worlds = args.num_worlds or [4096 if device.startswith("cuda") else 256]

@@ -1,4 +1,5 @@
-"""Export a trained actor to ONNX (obs, h_in, c_in -> actions, h_out, c_out) with metadata, parity-checked."""
+"""Export a trained actor to ONNX with metadata, parity-checked: loco (obs, h_in, c_in -> actions, h_out,
+c_out), shield and nav (proprio_obs, ray_obs, h_in, c_in -> actions, h_out, c_out)."""
 
 from __future__ import annotations
 
@@ -12,15 +13,12 @@ import onnxruntime as ort
 import torch
 
 from reasan.deploy.metadata import METADATA_KEY, ROBOT_METADATA
-from reasan.deploy.policy import build_actor
+from reasan.deploy.policy import STATE_INPUTS, build_actor
 from reasan.errors import ReasanError
 from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
 
 PARITY_TOLERANCE = 1e-5
 """Max abs difference allowed between torch and ONNX Runtime over a rollout."""
-
-
-STATE_INPUTS = ("h_in", "c_in")
 
 
 def export_onnx(actor, path: Path, metadata: dict) -> None:
@@ -71,13 +69,18 @@ def export_run(run: Path, out_dir: Path) -> dict:
     if family not in ROBOT_METADATA:
         raise ReasanError(f"no exporter for task family {family!r}; known: {', '.join(ROBOT_METADATA)}")
     actor = build_actor(infos, ckpt["actor_state_dict"])
+    family_metadata = ROBOT_METADATA[family](infos)  # before any file is written: it validates the interface
+    wrapper = actor.as_onnx()
+    obs_dim = sum(int(x.shape[-1]) for name, x in zip(wrapper.input_names, wrapper.get_dummy_inputs())
+                  if name not in STATE_INPUTS)
+    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     metadata = {
         "task": infos["task"], "family": family, "iteration": int(ckpt["iter"]),
         "total_env_steps": int(infos.get("total_env_steps", 0)), "train_seconds": float(infos.get("train_seconds", 0.0)),
-        "obs_dim": int(infos["obs_dims"]["actor"]), "num_actions": int(infos["num_actions"]),
+        "obs_dim": obs_dim, "num_actions": int(infos["num_actions"]),
         "rnn_hidden_dim": int(infos["agent_cfg"]["model"]["rnn_hidden_dim"]),
-        **ROBOT_METADATA[family](),
+        **family_metadata,
     }
     onnx_path = out_dir / "policy.onnx"
     export_onnx(actor, onnx_path, metadata)

@@ -1,13 +1,48 @@
-"""What an exported policy carries about itself: the robot, the observation layout and its provenance."""
+"""What an exported policy carries about itself: the robot, the observation layout and its provenance.
+
+Shield and navigation policies also carry the fingerprints (sha256, task, iteration) of the lower modules
+they were trained against, so that a deployment can tell when it pairs them with other weights.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import json
+from pathlib import Path
+
+from reasan.errors import ReasanError
 from reasan.robots.go2 import go2
 
 METADATA_KEY = "reasan"
 
+NUM_RAYS = 180
+RAY_CLIP_M = 3.0
+"""Policy rays: distance clipped to 3 m, divided by 3 (1.0 = 3 m or nothing closer)."""
 
-def loco_metadata() -> dict:
+SHIELD_PROPRIO_LAYOUT = (
+    ("base_ang_vel_b", 3, 0.25),
+    ("projected_gravity", 3, 1.0),
+    ("input_velocity_command", 3, 1.0),
+    ("last_action", 3, 1.0),
+)
+"""Shield actor 'proprio' group (12): gyro, gravity, the command to make safe (v_x, v_y, w_z raw),
+the shield's own previous raw output. (name, size, scale) as ACTOR_OBS_LAYOUT of the loco task."""
+
+NAV_PROPRIO_LAYOUT = (
+    ("base_ang_vel_b", 3, 0.25),
+    ("projected_gravity", 3, 1.0),
+    ("goal_pos_xy_yaw_frame", 2, 1.0),
+    ("last_action", 3, 1.0),
+)
+"""Navigation actor 'proprio' group (11): gyro, gravity, goal (x, y) in the yaw-only base frame (m,
+unclipped), the nav policy's own previous raw output."""
+
+PROPRIO_LAYOUTS = {"shield": SHIELD_PROPRIO_LAYOUT, "nav": NAV_PROPRIO_LAYOUT}
+LOWER_MODULE_KEYS = {"shield": ("loco_model",), "nav": ("shield_model", "loco_model")}
+"""env_cfg keys naming the frozen lower modules of each ray family."""
+
+
+def loco_metadata(infos: dict | None = None) -> dict:
     """Robot and I/O facts a deployment of the loco policy needs (everything in policy joint order)."""
     from reasan.tasks.loco import ACTOR_OBS_LAYOUT, LOCO_COMMAND_SCALE
 
@@ -29,5 +64,117 @@ def loco_metadata() -> dict:
     }
 
 
-ROBOT_METADATA = {"loco": loco_metadata}
-"""Per task family: the robot/I-O block written into the ONNX metadata."""
+def ray_layout() -> dict:
+    """The 180-ray fan both ray policies (and the estimator's output) use."""
+    return {
+        "num_rays": NUM_RAYS,
+        "first_angle_deg": -180.0,
+        "step_deg": 2.0,
+        "angle_of_ray_k_deg": "-180 + 2k",
+        "direction": "counter-clockwise seen from above (k=0 backward, 45 right, 90 forward, 135 left)",
+        "frame": "yaw-only base frame, horizontal, from the base origin",
+        "clip_m": RAY_CLIP_M,
+        "normalization_m": RAY_CLIP_M,
+        "normalized": True,
+    }
+
+
+def velocity_command_output() -> dict:
+    from reasan.policies.frozen import LOCO_COMMAND_LIMITS
+
+    return {
+        "names": ["v_x", "v_y", "w_z"],
+        "units": ["m/s", "m/s", "rad/s"],
+        "meaning": "velocity command in the base frame, raw (unclipped); the loco policy receives it clamped",
+        "loco_command_limits": list(LOCO_COMMAND_LIMITS),
+    }
+
+
+def _ray_family_metadata(family: str, infos: dict | None) -> dict:
+    layout = PROPRIO_LAYOUTS[family]
+    size = sum(s for _, s, _ in layout)
+    if infos is not None:
+        dims = infos["obs_dims"]
+        if dims.get("proprio") != size or dims.get("rays") != NUM_RAYS:
+            raise ReasanError(f"{family} checkpoint has proprio {dims.get('proprio')} / rays {dims.get('rays')} "
+                              f"observations; the {family} interface is proprio {size} / rays {NUM_RAYS}")
+    env_cfg = (infos or {}).get("env_cfg") or {}
+    lower = {}
+    for key in LOWER_MODULE_KEYS[family]:
+        path = env_cfg.get(key)
+        lower[key.removesuffix("_model")] = module_fingerprint(path) if path else {"path": None, "sha256": None}
+    return {
+        "policy_dt_s": go2.POLICY_DT_S,
+        "input_dims": {"proprio_obs": size, "ray_obs": NUM_RAYS},
+        "proprio_layout": [{"name": name, "size": s, "scale": scale} for name, s, scale in layout],
+        "ray_layout": ray_layout(),
+        "output": velocity_command_output(),
+        "lower_modules": lower,
+    }
+
+
+def shield_metadata(infos: dict | None = None) -> dict:
+    """I/O of the safety shield: (proprio 12, rays 180) -> safe velocity command; its frozen loco."""
+    return _ray_family_metadata("shield", infos)
+
+
+def nav_metadata(infos: dict | None = None) -> dict:
+    """I/O of the navigation policy: (proprio 11, rays 180) -> velocity command; its shield and loco."""
+    return _ray_family_metadata("nav", infos)
+
+
+def sha256_file(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _resolve_model_file(path: Path) -> Path | None:
+    """The file a lower-module path stands for: an .onnx or .pt file itself; in a folder its policy.onnx,
+    else its policy.pt, else its latest model_<it>.pt checkpoint."""
+    if path.is_file():
+        return path
+    if path.is_dir():
+        for name in ("policy.onnx", "policy.pt"):
+            if (path / name).is_file():
+                return path / name
+        from reasan.train.checkpoint import latest_checkpoint
+
+        try:
+            return latest_checkpoint(path)
+        except ReasanError:
+            return None
+    return None
+
+
+def _provenance(file: Path) -> tuple[str | None, int | None]:
+    """(task, iteration) recorded in an exported ONNX file or a checkpoint / policy.pt."""
+    try:
+        if file.suffix == ".onnx":
+            import onnx
+
+            props = {p.key: p.value for p in onnx.load(str(file), load_external_data=False).metadata_props}
+            meta = json.loads(props[METADATA_KEY])
+            return meta.get("task"), meta.get("iteration")
+        import torch
+
+        ckpt = torch.load(file, map_location="cpu", weights_only=False)
+        return ckpt["infos"].get("task"), int(ckpt["iter"])
+    except Exception:  # a foreign file: the hash still identifies it
+        return None, None
+
+
+def module_fingerprint(path) -> dict:
+    """{path, file, sha256, task, iteration} of a lower module given as an ONNX file, a policy.pt, a
+    checkpoint or a folder (see _resolve_model_file); a missing file gives {"path": ..., "sha256": None}."""
+    file = _resolve_model_file(Path(path))
+    if file is None:
+        return {"path": str(path), "sha256": None}
+    task, iteration = _provenance(file)
+    return {"path": str(path), "file": str(file), "sha256": sha256_file(file), "task": task, "iteration": iteration}
+
+
+ROBOT_METADATA = {"loco": loco_metadata, "shield": shield_metadata, "nav": nav_metadata}
+"""Per task family: the robot/I-O block written into the ONNX metadata; each takes the checkpoint infos."""

@@ -106,11 +106,15 @@ class ObstaclePool:
         self.sim.mocap_pos[w, self.mocap_index[None, :]] = pos.to(self.sim.mocap_pos)
         self.sim.mocap_quat[w, self.mocap_index[slot][None, :]] = _yaw_quat(yaw_rad.to(dev)).to(self.sim.mocap_quat)
 
-    def set_poses(self, world_ids: torch.Tensor, center_xy_m: torch.Tensor, yaw_rad: torch.Tensor) -> None:
-        """Move the first K slots of these worlds (each step, for dynamic obstacles): (k, K, 2), (k, K)."""
+    def set_poses(self, world_ids: torch.Tensor | None, center_xy_m: torch.Tensor, yaw_rad: torch.Tensor,
+                  slots: torch.Tensor | None = None) -> None:
+        """Move obstacles (each step, for dynamic ones): centres (k, D, 2) and yaw (k, D) of the slots (D,)
+        (default: the first D) of the worlds world_ids (k,) (None: every world)."""
         dev = self.sim.device
-        w = world_ids.to(dev)[:, None]
-        mocap = self.mocap_index[: center_xy_m.shape[1]][None, :]
+        if slots is None:
+            slots = torch.arange(center_xy_m.shape[1], device=dev)
+        mocap = self.mocap_index[slots.to(dev)][None, :]
+        w = slice(None) if world_ids is None else world_ids.to(dev)[:, None]
         pos = self.sim.mocap_pos[w, mocap]
         pos[..., 0:2] = center_xy_m.to(dev).to(pos)
         self.sim.mocap_pos[w, mocap] = pos

@@ -350,14 +350,21 @@ class LocoEnv(BatchedEnv):
 
     # -- resets and events ---------------------------------------------------------------------------
     def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float]:
-        dr, k = self.cfg.domain_rand, int(env_ids.numel())
         log = self._update_levels(env_ids)
+        self.reset_robots(env_ids, self._rand(-math.pi, math.pi, (int(env_ids.numel()),)))
+        self._resample_commands(env_ids)
+        self.push_time_left_s[env_ids] = self.cfg.domain_rand.push_interval_s
+        return log
+
+    def reset_robots(self, env_ids: torch.Tensor, yaw_rad: torch.Tensor) -> None:
+        """Stand these robots at their world origin with heading yaw_rad (k,), joints near the default pose."""
+        dr, k = self.cfg.domain_rand, int(env_ids.numel())
         sim = self.sim
         sim.reset(env_ids)
         qpos = sim.qpos[env_ids]
         qpos[:, 0:2] = 0.0
         qpos[:, 2] = go2.BASE_INIT_HEIGHT_M
-        qpos[:, 3:7] = quat_from_yaw(self._rand(-math.pi, math.pi, (k,))).to(qpos)
+        qpos[:, 3:7] = quat_from_yaw(yaw_rad).to(qpos)
         scale = self._rand(*dr.reset_joint_scale_range, (k, go2.NUM_JOINTS)) if dr.enabled else 1.0
         joint_pos = torch.maximum(torch.minimum(self.default_joint_pos * scale, self.soft_limits[:, 1]), self.soft_limits[:, 0])
         qpos[:, self._qpos_idx] = joint_pos.to(qpos)
@@ -373,10 +380,14 @@ class LocoEnv(BatchedEnv):
         for buf in (self.actions, self.prev_actions, self.air_time_s, self.last_air_time_s, self.peak_swing_height_m):
             buf[env_ids] = 0.0
         self.first_contact[env_ids] = False
-        self._resample_commands(env_ids)
-        self.push_time_left_s[env_ids] = dr.push_interval_s
         self._refresh_kinematics()
-        return log
+
+    def drive(self, actions: torch.Tensor) -> torch.Tensor:
+        """Step physics under joint actions (N, 12) outside this env's own rewards and resets (an upper
+        module's env drives the robot this way); returns the unstable mask (N,)."""
+        unstable = self._apply_actions(actions)
+        self._refresh_kinematics()
+        return unstable
 
     def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float]:
         cur = self.cfg.curriculum

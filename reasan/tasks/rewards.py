@@ -104,3 +104,61 @@ def feet_air_time(last_air_time_s: torch.Tensor, first_contact: torch.Tensor, th
                   moving: torch.Tensor) -> torch.Tensor:
     """sum over feet touching down of (last air time - threshold): rewards steps longer than the threshold."""
     return ((last_air_time_s - threshold_s) * first_contact.float()).sum(dim=1) * moving.float()
+
+
+# -- shield / navigation ---------------------------------------------------------------------------------
+
+
+def action_smoothness_l2(action: torch.Tensor, prev_action: torch.Tensor, prev_prev_action: torch.Tensor) -> torch.Tensor:
+    """||a_t - 2 a_{t-1} + a_{t-2}||^2."""
+    return (action - 2.0 * prev_action + prev_prev_action).square().sum(dim=1)
+
+
+def command_limits(action: torch.Tensor, limits: torch.Tensor) -> torch.Tensor:
+    """sum_i ((|a_i| - L_i)_+)^2: a velocity command (N, 3) beyond what the loco policy accepts (L (3,))."""
+    return (action.abs() - limits).clamp(min=0.0).square().sum(dim=1)
+
+
+def time_to_collision(distance_m: torch.Tensor, hit_dynamic: torch.Tensor, obstacle_vel_xy_b: torch.Tensor,
+                      ray_dirs_b: torch.Tensor, base_vel_xy_b: torch.Tensor, max_s: float = 3.0) -> torch.Tensor:
+    """Per-ray time to collision (N, R), s, clipped to max_s (the release's rule).
+
+    distance_m (N, R) hit distance clipped to the ray range (a miss reads as the range); hit_dynamic (N, R) bool:
+    the ray hit a moving obstacle, whose velocity obstacle_vel_xy_b (N, R, 2) counts against the robot's;
+    ray_dirs_b (R, 2) unit ray directions; base_vel_xy_b (N, 2). Closing speed <= 0 -> max_s. Frames: yaw frame.
+    """
+    own = base_vel_xy_b @ ray_dirs_b.T  # (N, R)
+    other = (obstacle_vel_xy_b * ray_dirs_b).sum(dim=-1) * hit_dynamic
+    closing = (own - other).clamp(min=0.0)
+    return (distance_m / (closing + 1e-6)).clamp(max=max_s)
+
+
+def ttc_along(ttc_s: torch.Tensor, ray_dirs_b: torch.Tensor, direction_xy: torch.Tensor,
+              temperature: float = 1e-4) -> torch.Tensor:
+    """Time to collision (N,) along direction_xy (N, 2) (not normalised): softmax over rays of (w . u_i) / T
+    weighting ttc_s (N, R), i.e. essentially the ray best aligned with w."""
+    weights = torch.softmax((direction_xy @ ray_dirs_b.T) / temperature, dim=1)
+    return (weights * ttc_s).sum(dim=1)
+
+
+def bad_vel_move(ttc_command_s: torch.Tensor, command_xy: torch.Tensor, base_vel_xy: torch.Tensor,
+                 free_ttc_s: float = 2.0, moving: float = 0.2, opposed_cos: float = -0.25) -> torch.Tensor:
+    """Over-reaction: the command is safe (ttc along it > free_ttc_s) and nonzero, yet the robot moves against it."""
+    unit = lambda v: v / v.norm(dim=1, keepdim=True).clamp(min=1e-6)  # noqa: E731
+    against = (unit(base_vel_xy) * unit(command_xy)).sum(dim=1) < opposed_cos
+    return ((ttc_command_s > free_ttc_s) & (command_xy.norm(dim=1) >= moving) & against).float()
+
+
+def bad_vel_still(min_ttc_s: torch.Tensor, command_xy: torch.Tensor, base_vel_xy: torch.Tensor,
+                  free_ttc_s: float = 2.5, moving: float = 0.2) -> torch.Tensor:
+    """Over-reaction: the robot moves although it was told to stand and nothing threatens it."""
+    return ((base_vel_xy.norm(dim=1) > moving) & (command_xy.norm(dim=1) < moving) & (min_ttc_s > free_ttc_s)).float()
+
+
+def heuristic_avoidance_velocity(command_xy: torch.Tensor, distance_m: torch.Tensor, ray_dirs_b: torch.Tensor,
+                                 influence_m: float = 1.0, gain_m_s: float = 1.5) -> torch.Tensor:
+    """REA-heu reference (after wang2025omni): the command plus a repulsion away from every ray closer than
+    influence_m, growing linearly as the obstacle nears; distance_m (N, R), returns (N, 2) m/s, yaw frame."""
+    push = ((influence_m - distance_m) / influence_m).clamp(min=0.0)  # (N, R) in [0, 1]
+    repulsion = -(push[..., None] * ray_dirs_b).sum(dim=1) / push.sum(dim=1, keepdim=True).clamp(min=1.0)
+    return command_xy + gain_m_s * repulsion

@@ -1,6 +1,7 @@
 """Repack the warp-lang wheel small enough for two device uploads (run here, not on the device).
 
-Drops warp/tests/ and warp/examples/, recompresses every member with LZMA (pip installs such wheels),
+Drops warp/tests/, warp/examples/ and warp-clang (warp's CPU-device compiler: jobs there run warp on CUDA only),
+recompresses every member with LZMA (pip installs such wheels),
 rewrites RECORD, and splits the result into .whlA/warp.part0 and .whlB/warp.part1 with its sha256 in
 .whlA/warp.sha256. scripts/gpu/warp_join.sh puts the halves back together on the device.
 """
@@ -12,7 +13,7 @@ import sys
 import zipfile
 from pathlib import Path
 
-DROP = ("warp/tests/", "warp/examples/")
+DROP = ("warp/tests/", "warp/examples/", "warp/bin/warp-clang.so")
 
 
 def repack(src: Path, dst: Path) -> None:

@@ -1,17 +1,16 @@
 #!/usr/bin/env bash
 # One GPU job of a chunked training run (see docs/training-log.md).
 # Usage on the device: [BACKEND=cpu|warp] bash scripts/gpu/train.sh TASK MINUTES NUM_ENVS [RESUME_CKPT] [extra args...]
-# Installs the carried wheels (.whlM) once per machine, trains with the learner on CUDA and writes
+# Installs the carried wheels (scripts/gpu/setup.sh), falls back to the cpu backend when warp is unusable, trains with the learner on CUDA and writes
 # the latest checkpoint, the TensorBoard events and the log to $OUT, then prints a short table.
 set -uo pipefail
 task=$1; minutes=$2; num_envs=$3; resume=${4:-}; shift 4 || shift $#
 out=${OUT:-/tmp/out}
 mkdir -p "$out"
-if [ ! -f /tmp/site/.reasan-installed ]; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site .whlM/*.whl \
-    && touch /tmp/site/.reasan-installed || exit 1
+source scripts/gpu/setup.sh || exit 1
+if [ "${BACKEND:-cpu}" = warp ] && ! python3 -c "import warp, mujoco_warp; warp.init(); assert warp.is_cuda_available()" >/dev/null 2>&1; then
+  echo "warp/mujoco_warp unusable here; falling back to the cpu backend"; BACKEND=cpu
 fi
-export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 run=/tmp/run-$task
 resume_arg=()

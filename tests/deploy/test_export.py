@@ -135,13 +135,24 @@ def test_policy_input_checks(exported, tmp_path):
 
 def test_export_run_rejects_unknown_family(checkpoint_path, tmp_path):
     ckpt = torch.load(checkpoint_path, weights_only=False)
+    ckpt["infos"]["family"] = "arm"
+    bad = tmp_path / "run" / "model_0.pt"
+    bad.parent.mkdir()
+    torch.save(ckpt, bad)
+    with pytest.raises(ReasanError, match="no exporter for task family 'arm'"):
+        export_run(bad.parent, tmp_path / "out")
+    assert not (tmp_path / "out" / "policy.onnx").exists()
+
+
+def test_export_run_rejects_loco_weights_labelled_nav(checkpoint_path, tmp_path):
+    ckpt = torch.load(checkpoint_path, weights_only=False)
     ckpt["infos"]["family"] = "nav"
     bad = tmp_path / "run" / "model_0.pt"
     bad.parent.mkdir()
     torch.save(ckpt, bad)
-    with pytest.raises(ReasanError, match="no exporter for task family 'nav'"):
+    with pytest.raises(ReasanError, match="family 'nav' holds a AgentCfg agent config where RayAgentCfg"):
         export_run(bad.parent, tmp_path / "out")
-    assert not (tmp_path / "out" / "policy.onnx").exists()
+    assert not (tmp_path / "out").exists()
 
 
 def test_onnx_policy_with_two_lstm_layers(tmp_path, make_loco_cfg):

@@ -1,0 +1,409 @@
+"""The deployed REASAN stack on ONNX Runtime, one 50 Hz tick at a time: estimator -> nav -> shield -> loco.
+
+Any prefix of the chain runs: loco alone (velocity command given), shield + loco (command given), nav +
+shield + loco (goal given); the rays come from the sensors (ground truth, 180 normalised values) or from
+the estimator on raw LiDAR grids. Each module keeps its own LSTM state and the previous action its
+observation needs; ``reset()`` zeroes all of it. Observations are built from each model's metadata
+exactly as the training tasks build them (reasan.tasks.loco for the loco policy, facts sections 3-4 for
+shield and nav), and every model is checked against its neighbours when the pipeline is constructed.
+
+Usable from any Python program (a ROS 2 node: docs/deploy.md)::
+
+    pipe = Pipeline.from_models_dir("models", modules=("shield", "loco"))
+    out = pipe.tick(Sensors(gyro=..., gravity=..., joint_pos=..., joint_vel=..., rays=..., command=...))
+    send_to_pd(out.joint_targets)
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+
+from reasan.deploy.metadata import (
+    METADATA_KEY, NAV_PROPRIO_LAYOUT, NUM_RAYS, SHIELD_PROPRIO_LAYOUT, sha256_file,
+)
+from reasan.deploy.policy import OnnxPolicy
+from reasan.errors import ReasanError
+from reasan.policies.frozen import LOCO_COMMAND_LIMITS
+
+MODULES = ("estimator", "nav", "shield", "loco")
+"""Top to bottom; data flows estimator -> nav -> shield -> loco."""
+CHAINS = (("loco",), ("shield", "loco"), ("nav", "shield", "loco"))
+"""The policy chains a pipeline can run (the estimator may precede the last two)."""
+RAY_SOURCES = ("gt", "estimator")
+ESTIMATOR_FILE = "estimator.onnx"
+POLICY_FILE = "policy.onnx"
+
+GRID_SHAPE = (30, 180)
+"""LiDAR grid per frame: 30 elevation bins (-5..55 deg) x 180 azimuth bins, metres (empty cells 3.0)."""
+GRID_NORMALIZATION_M = 3.0
+HISTORY = 15
+"""Frames of LiDAR grid and IMU the estimator sees, oldest first."""
+
+_DEFAULT_PROPRIO = {"shield": SHIELD_PROPRIO_LAYOUT, "nav": NAV_PROPRIO_LAYOUT}
+_SOURCE_SIZES = {
+    # loco observation terms (reasan.tasks.loco.ACTOR_OBS_LAYOUT)
+    "base_ang_vel_b": 3, "projected_gravity": 3, "command_lin_vel_xy": 2, "command_ang_vel_z": 1,
+    "joint_pos_minus_default": 12, "joint_vel": 12, "last_action": None,
+    # shield / nav proprio terms (reasan.deploy.metadata)
+    "input_velocity_command": 3, "goal_pos_xy_yaw_frame": 2,
+}
+"""Every observation term the pipeline can fill, with its size (last_action: the module's action count)."""
+
+
+class PipelineWarning(UserWarning):
+    """Modules were trained against other lower modules than the ones loaded."""
+
+
+@dataclass
+class Sensors:
+    """One tick's inputs (float arrays; body frame; policy joint order).
+
+    rays: ground-truth 180 rays, normalised (1.0 = 3 m), ray k at -180 + 2k deg counter-clockwise;
+    lidar_grid: (30, 180) metres for the estimator; goal: (x, y) m in the yaw-only base frame (nav);
+    command: (v_x m/s, v_y m/s, w_z rad/s) for the top module when there is no nav policy."""
+
+    gyro: np.ndarray
+    """Base angular velocity, rad/s, body frame (3)."""
+    gravity: np.ndarray
+    """Projected gravity R^T (0, 0, -1) (3)."""
+    joint_pos: np.ndarray
+    """rad (12)."""
+    joint_vel: np.ndarray
+    """rad/s (12)."""
+    rays: np.ndarray | None = None
+    lidar_grid: np.ndarray | None = None
+    goal: np.ndarray | None = None
+    command: np.ndarray | None = None
+
+
+@dataclass
+class PipelineOutput:
+    joint_targets: np.ndarray
+    """q* rad (12, policy order): what the PD controller gets (after smoothing 0.8 and the action scales)."""
+    loco_action: np.ndarray
+    """Raw loco network output (12)."""
+    loco_command: np.ndarray
+    """The command the loco policy received, clamped to LOCO_COMMAND_LIMITS (3)."""
+    shield_command: np.ndarray | None = None
+    """Raw shield output (3), where a shield runs."""
+    nav_command: np.ndarray | None = None
+    """Raw nav output (3), where a nav policy runs."""
+    rays: np.ndarray | None = None
+    """The 180 normalised rays the shield and nav saw (estimated or given)."""
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    """Wall time of each module's inference this tick."""
+
+
+def _how_to_get(module: str, path: Path) -> str:
+    folder = path.parent
+    if module == "estimator":
+        how = f"train it with `reasan-train estimator` (writes {folder}/{ESTIMATOR_FILE})"
+    else:
+        how = f"train it with `reasan-train {module}` and run `reasan-export RUN --out {folder}`"
+    return (f"pipeline module {module!r}: {str(path)!r} not found; {how}, or copy {folder.name}/ from the "
+            f"shipped models/ folder")
+
+
+def _vector(value, shape: tuple[int, ...], name: str) -> np.ndarray:
+    if value is None:
+        raise ReasanError(f"Sensors.{name} is missing; this pipeline needs it every tick")
+    x = np.asarray(value, dtype=np.float32)
+    if x.shape != shape:
+        if x.size == int(np.prod(shape)) and len(shape) == 1:
+            x = x.reshape(shape)
+        else:
+            raise ReasanError(f"Sensors.{name} has shape {x.shape}; expected {shape}")
+    if not np.isfinite(x).all():
+        raise ReasanError(f"Sensors.{name} contains NaN or inf; check that sensor")
+    return x
+
+
+def _layout_plan(layout: list[dict], module: str, action_size: int) -> list[tuple[str, np.ndarray]]:
+    """(source name, per-element scale) for each observation term; unknown terms are an error."""
+    plan = []
+    for term in layout:
+        name, size = term["name"], int(term["size"])
+        if name not in _SOURCE_SIZES:
+            raise ReasanError(f"{module} model observes {name!r}, which the pipeline cannot fill; "
+                              f"re-export it with this version of reasan")
+        expected = action_size if _SOURCE_SIZES[name] is None else _SOURCE_SIZES[name]
+        if size != expected:
+            raise ReasanError(f"{module} model's observation term {name!r} has {size} values; the pipeline has {expected}")
+        plan.append((name, np.full(size, float(term["scale"]), np.float32)))
+    return plan
+
+
+def _build(plan: list[tuple[str, np.ndarray]], sources: dict[str, np.ndarray]) -> np.ndarray:
+    return np.concatenate([sources[name] * scale for name, scale in plan])[None]
+
+
+class _Estimator:
+    """ONNX estimator: grid (1, 15, 30, 180) normalised /3 and imu (1, 15, 6) = (gravity, gyro rad/s),
+    oldest first -> rays (1, 180). History after reset as in its training data: grids zero-padded, IMU
+    padded with the first frame."""
+
+    def __init__(self, path: Path, num_threads: int):
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = num_threads
+        options.inter_op_num_threads = 1
+        self.path = path
+        self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        meta = self.session.get_modelmeta().custom_metadata_map
+        self.metadata = json.loads(meta[METADATA_KEY]) if METADATA_KEY in meta else {}
+        family = self.metadata.get("family")
+        if family != "estimator":
+            raise ReasanError(f"{str(path)!r} is {'a ' + repr(family) if family else 'not a reasan'} model; the pipeline's "
+                              f"estimator slot needs a model with metadata family 'estimator'")
+        inputs = {i.name: i.shape for i in self.session.get_inputs()}
+        outputs = {o.name: o.shape for o in self.session.get_outputs()}
+        want_in = {"grid": [1, HISTORY, *GRID_SHAPE], "imu": [1, HISTORY, 6]}
+        for name, shape in want_in.items():
+            got = inputs.get(name)
+            if got is None or len(got) != len(shape) or any(isinstance(d, int) and d != n for d, n in zip(got, shape)):
+                raise ReasanError(f"estimator {str(path)!r}: input {name!r} is {got}; expected {shape} "
+                                  f"(inputs: {list(inputs)})")
+        rays = outputs.get("rays")
+        if rays is None or rays[-1] != NUM_RAYS:
+            raise ReasanError(f"estimator {str(path)!r}: output 'rays' is {rays}; expected [1, {NUM_RAYS}] "
+                              f"(outputs: {list(outputs)})")
+        if self.metadata.get("history_order", "oldest_first") != "oldest_first":
+            raise ReasanError(f"estimator {str(path)!r} expects its history {self.metadata['history_order']}; "
+                              f"the pipeline feeds it oldest first")
+        self.grid_scale_m = float(self.metadata.get("grid_scale_m", GRID_NORMALIZATION_M))
+        self.grid = np.zeros((1, HISTORY, *GRID_SHAPE), np.float32)
+        self.imu = np.zeros((1, HISTORY, 6), np.float32)
+        self.empty = True
+
+    def reset(self) -> None:
+        self.grid[:] = 0.0
+        self.imu[:] = 0.0
+        self.empty = True
+
+    def __call__(self, grid_m: np.ndarray, gravity: np.ndarray, gyro: np.ndarray) -> np.ndarray:
+        imu = np.concatenate([gravity, gyro])
+        self.grid[0, :-1] = self.grid[0, 1:]
+        self.grid[0, -1] = grid_m / self.grid_scale_m
+        if self.empty:
+            self.imu[0] = imu
+            self.empty = False
+        else:
+            self.imu[0, :-1] = self.imu[0, 1:]
+            self.imu[0, -1] = imu
+        (rays,) = self.session.run(["rays"], {"grid": self.grid, "imu": self.imu})
+        rays = rays.reshape(-1)
+        if not np.isfinite(rays).all():
+            raise ReasanError("the estimator produced non-finite rays; check the LiDAR grid and the model")
+        return rays
+
+
+class Pipeline:
+    """estimator -> nav -> shield -> loco on ONNX Runtime (CPU, ``num_threads`` intra-op threads each).
+
+    Give the ONNX files of the modules to run: ``loco`` always; ``shield`` for shield + loco; ``nav``
+    (with ``shield``) for the full chain; ``estimator`` to estimate the rays from LiDAR grids instead of
+    taking ``Sensors.rays``."""
+
+    def __init__(self, loco: Path, shield: Path | None = None, nav: Path | None = None,
+                 estimator: Path | None = None, num_threads: int = 1):
+        if nav is not None and shield is None:
+            raise ReasanError("a pipeline with a nav policy needs a shield below it (nav -> shield -> loco)")
+        if estimator is not None and shield is None:
+            raise ReasanError("the estimator only feeds the shield and nav policies; add a shield or drop the estimator")
+        paths = {"estimator": estimator, "nav": nav, "shield": shield, "loco": loco}
+        self.paths = {m: Path(p) for m, p in paths.items() if p is not None}
+        for module, path in self.paths.items():
+            if not path.is_file():
+                raise ReasanError(_how_to_get(module, path))
+        self.modules = tuple(m for m in MODULES if m in self.paths)
+        self.policies: dict[str, OnnxPolicy] = {}
+        for module in ("nav", "shield", "loco"):
+            if module in self.paths:
+                self.policies[module] = self._load_policy(module, self.paths[module], num_threads)
+        self.estimator = _Estimator(self.paths["estimator"], num_threads) if estimator is not None else None
+        self._check_loco()
+        for module in ("shield", "nav"):
+            if module in self.policies:
+                self._check_ray_policy(module)
+        self._check_lineage()
+        self.reset()
+
+    # -- construction --------------------------------------------------------------------------------
+    @classmethod
+    def from_models_dir(cls, models_dir: Path, modules=("nav", "shield", "loco"), rays: str = "gt",
+                        num_threads: int = 1) -> "Pipeline":
+        """models/<module>/policy.onnx for each of ``modules`` (a chain of CHAINS, any order);
+        ``rays="estimator"`` adds models/estimator/estimator.onnx."""
+        models_dir = Path(models_dir)
+        chosen = tuple(m for m in MODULES if m in set(modules))
+        unknown = sorted(set(modules) - set(MODULES))
+        if unknown or "estimator" in chosen:
+            bad = ", ".join(map(repr, unknown)) if unknown else "'estimator'"
+            raise ReasanError(f"modules {bad} not allowed; choose one of {', '.join('+'.join(c) for c in CHAINS)} "
+                              f"(the estimator is chosen with rays='estimator')")
+        if chosen not in CHAINS:
+            raise ReasanError(f"modules {'+'.join(chosen)} do not form a chain; choose one of "
+                              f"{', '.join('+'.join(c) for c in CHAINS)}")
+        if rays not in RAY_SOURCES:
+            raise ReasanError(f"rays={rays!r}; choose 'gt' (Sensors.rays) or 'estimator' (Sensors.lidar_grid)")
+        if rays == "estimator" and chosen == ("loco",):
+            raise ReasanError("rays='estimator' needs a shield: the loco policy does not see rays")
+        paths = {m: models_dir / m / POLICY_FILE for m in chosen}
+        if rays == "estimator":
+            paths["estimator"] = models_dir / "estimator" / ESTIMATOR_FILE
+        return cls(num_threads=num_threads, **paths)
+
+    @staticmethod
+    def _load_policy(module: str, path: Path, num_threads: int) -> OnnxPolicy:
+        policy = OnnxPolicy(path, batch=1, num_threads=num_threads)
+        if policy.family != module:
+            raise ReasanError(f"{str(path)!r} is a {policy.family!r} model; the pipeline's {module} slot needs a "
+                              f"{module!r} model")
+        return policy
+
+    def _check_loco(self) -> None:
+        loco = self.policies["loco"]
+        meta = loco.metadata
+        if list(loco.input_dims) != ["obs"]:
+            raise ReasanError(f"loco model {str(self.paths['loco'])!r} takes inputs {list(loco.input_dims)}; expected 'obs'")
+        names = meta["joint_names"]
+        if loco.num_actions != len(names) or len(meta["default_joint_pos_rad"]) != len(names):
+            raise ReasanError(f"loco model has {loco.num_actions} actions for {len(names)} joints; re-export it")
+        self._loco_plan = _layout_plan(meta["obs_layout"], "loco", loco.num_actions)
+        size = sum(len(s) for _, s in self._loco_plan)
+        if size != loco.input_dims["obs"]:
+            raise ReasanError(f"loco model's obs_layout sums to {size} but its graph takes {loco.input_dims['obs']}")
+        layout = {name: scale for name, scale in self._loco_plan}
+        command_scale = np.concatenate([layout["command_lin_vel_xy"], layout["command_ang_vel_z"]])
+        if not np.allclose(command_scale, meta.get("command_scale", command_scale)):
+            raise ReasanError(f"loco model's obs_layout command scales {command_scale.tolist()} disagree with its "
+                              f"command_scale {meta['command_scale']}; re-export it")
+        self._q0 = np.asarray(meta["default_joint_pos_rad"], np.float64)
+        self._q0_f32 = self._q0.astype(np.float32)
+        scales = np.full(len(names), float(meta["action_scale"]))
+        scales[["hip" in n for n in names]] *= float(meta["hip_scale_factor"])
+        self._action_scales = scales
+        self._alpha = float(meta["action_smoothing"])
+        self._limits = np.asarray(LOCO_COMMAND_LIMITS, np.float32)
+
+    def _check_ray_policy(self, module: str) -> None:
+        policy = self.policies[module]
+        path = str(self.paths[module])
+        if set(policy.input_dims) != {"proprio_obs", "ray_obs"}:
+            raise ReasanError(f"{module} model {path!r} takes inputs {list(policy.input_dims)}; "
+                              f"expected proprio_obs and ray_obs")
+        if policy.input_dims["ray_obs"] != NUM_RAYS:
+            raise ReasanError(f"{module} model {path!r} takes {policy.input_dims['ray_obs']} rays; the pipeline has {NUM_RAYS}")
+        if policy.num_actions != 3:
+            raise ReasanError(f"{module} model {path!r} outputs {policy.num_actions} values; a velocity command has 3")
+        layout = policy.metadata.get("proprio_layout") or [
+            {"name": n, "size": s, "scale": c} for n, s, c in _DEFAULT_PROPRIO[module]]
+        plan = _layout_plan(layout, module, policy.num_actions)
+        size = sum(len(s) for _, s in plan)
+        if size != policy.input_dims["proprio_obs"]:
+            raise ReasanError(f"{module} model's proprio_layout sums to {size} but its graph takes "
+                              f"{policy.input_dims['proprio_obs']}")
+        if module == "shield" and "goal_pos_xy_yaw_frame" in dict(plan):
+            raise ReasanError(f"{path!r} observes a goal: it is a nav model exported as 'shield'")
+        setattr(self, f"_{module}_plan", plan)
+
+    def _check_lineage(self) -> None:
+        """Warn when an upper module records other lower-module weights than those loaded."""
+        self._sha = {m: sha256_file(self.paths[m]) for m in self.policies}
+        hashes = {}
+        for module, sha in self._sha.items():
+            shas = {sha}
+            sibling = self.paths[module].with_name("policy.pt")
+            if sibling.is_file():  # a module trained against the exported weights records policy.pt's hash
+                shas.add(sha256_file(sibling))
+            hashes[module] = shas
+        for upper in ("shield", "nav"):
+            if upper not in self.policies:
+                continue
+            recorded = self.policies[upper].metadata.get("lower_modules")
+            for lower in ("shield", "loco") if upper == "nav" else ("loco",):
+                loaded = self._describe(lower)
+                if recorded is None or lower not in recorded:
+                    warnings.warn(f"{upper} model {str(self.paths[upper])!r} records no {lower} model it was trained "
+                                  f"against; cannot check it against {loaded}", PipelineWarning, stacklevel=3)
+                    continue
+                rec = recorded[lower]
+                if rec.get("sha256") is None:
+                    warnings.warn(f"{upper} model {str(self.paths[upper])!r} was trained against {lower} "
+                                  f"{rec.get('path')!r}, which was missing at export, so it cannot be checked against "
+                                  f"{loaded}", PipelineWarning, stacklevel=3)
+                elif rec["sha256"] not in hashes[lower]:
+                    warnings.warn(f"{upper} model {str(self.paths[upper])!r} was trained against {lower} "
+                                  f"{rec.get('path')!r} (task {rec.get('task')}, iteration {rec.get('iteration')}, sha256 "
+                                  f"{rec['sha256'][:12]}) but the pipeline loads {loaded}; the pair is untested",
+                                  PipelineWarning, stacklevel=3)
+
+    def _describe(self, module: str) -> str:
+        meta = self.policies[module].metadata
+        return (f"{module} {str(self.paths[module])!r} (task {meta.get('task')}, iteration {meta.get('iteration')}, "
+                f"sha256 {self._sha[module][:12]})")
+
+    # -- running ---------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Zero every LSTM state, previous action and the estimator's history (start of an episode)."""
+        for policy in self.policies.values():
+            policy.reset()
+        if self.estimator is not None:
+            self.estimator.reset()
+        self._prev = {m: np.zeros(p.num_actions, np.float32) for m, p in self.policies.items()}
+
+    def tick(self, sensors: Sensors) -> PipelineOutput:
+        """One 50 Hz step of every module, top to bottom."""
+        gyro = _vector(sensors.gyro, (3,), "gyro")
+        gravity = _vector(sensors.gravity, (3,), "gravity")
+        q = _vector(sensors.joint_pos, (12,), "joint_pos")
+        qd = _vector(sensors.joint_vel, (12,), "joint_vel")
+        timings: dict[str, float] = {}
+        out = {}
+        rays = None
+        if "shield" in self.policies:
+            if self.estimator is not None:
+                grid = _vector(sensors.lidar_grid, GRID_SHAPE, "lidar_grid")
+                start = time.perf_counter()
+                rays = self.estimator(grid, gravity, gyro)
+                timings["estimator"] = (time.perf_counter() - start) * 1e3
+            else:
+                rays = _vector(sensors.rays, (NUM_RAYS,), "rays")
+        if "nav" in self.policies:
+            goal = _vector(sensors.goal, (2,), "goal")
+            sources = {"base_ang_vel_b": gyro, "projected_gravity": gravity, "goal_pos_xy_yaw_frame": goal,
+                       "last_action": self._prev["nav"]}
+            command = self._run("nav", timings, _build(self._nav_plan, sources), rays[None])
+            out["nav_command"] = command
+        else:
+            command = _vector(sensors.command, (3,), "command")
+        if "shield" in self.policies:
+            sources = {"base_ang_vel_b": gyro, "projected_gravity": gravity, "input_velocity_command": command,
+                       "last_action": self._prev["shield"]}
+            command = self._run("shield", timings, _build(self._shield_plan, sources), rays[None])
+            out["shield_command"] = command
+        loco_command = np.clip(command, -self._limits, self._limits)
+        prev = self._prev["loco"]
+        sources = {"base_ang_vel_b": gyro, "projected_gravity": gravity, "command_lin_vel_xy": loco_command[:2],
+                   "command_ang_vel_z": loco_command[2:], "joint_pos_minus_default": q - self._q0_f32,
+                   "joint_vel": qd, "last_action": prev}
+        action = self._run("loco", timings, _build(self._loco_plan, sources))
+        smoothed = self._alpha * action.astype(np.float64) + (1.0 - self._alpha) * prev.astype(np.float64)
+        targets = self._q0 + self._action_scales * smoothed
+        return PipelineOutput(joint_targets=targets, loco_action=action, loco_command=loco_command, rays=rays,
+                              timings_ms=timings, **out)
+
+    def _run(self, module: str, timings: dict, *inputs: np.ndarray) -> np.ndarray:
+        start = time.perf_counter()
+        action = self.policies[module].act_numpy(*inputs)[0]
+        timings[module] = (time.perf_counter() - start) * 1e3
+        if not np.isfinite(action).all():
+            raise ReasanError(f"the {module} policy produced non-finite outputs; check its model file")
+        self._prev[module] = action
+        return action

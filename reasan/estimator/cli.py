@@ -1,0 +1,77 @@
+"""The training part of ``reasan-train estimator``: train (or resume) on shard folders, optionally export.
+
+Raises ReasanError for user mistakes; the reasan-train entry point prints them as one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+from pathlib import Path
+
+from reasan import config
+from reasan.errors import ReasanError
+from reasan.estimator.dataset import ShardDataset
+from reasan.estimator.export import export_estimator
+from reasan.estimator.model import ESTIMATORS
+from reasan.estimator.trainer import BEST, EstimatorTrainCfg, EstimatorTrainer, load_estimator_checkpoint
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="reasan-train estimator",
+                                description="train the exteroceptive estimator on collected shards")
+    p.add_argument("--data", type=Path, required=True, help="folder with train/ and val/ shard folders")
+    p.add_argument("--variant", choices=list(ESTIMATORS), default=None,
+                   help="network (Table II ablations; agg = main network with plain Huber loss); default main")
+    p.add_argument("--epochs", type=int, default=None, help="total epochs (default 100)")
+    p.add_argument("--minutes", type=float, default=None, help="wall-clock budget; no epoch starts that would overrun it")
+    p.add_argument("--resume", type=Path, default=None, help="run folder (or its last.pt) to continue")
+    p.add_argument("--run-dir", type=Path, default=None, help="default: the resumed run, else runs/estimator-<variant>-<time>")
+    p.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
+    p.add_argument("--batch-frames", type=int, default=None, help="samples per optimizer step (default 256)")
+    p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 1e-4)")
+    p.add_argument("--num-workers", type=int, default=None, help="DataLoader worker processes (default 0)")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--export", type=Path, default=None, metavar="DIR", help="export best.pt to DIR after training")
+    return p
+
+
+def resolve_cfg(args) -> EstimatorTrainCfg:
+    """Defaults, or the resumed run's config, with the command line's options on top."""
+    cfg = EstimatorTrainCfg()
+    if args.resume is not None:
+        cfg = config.from_dict(EstimatorTrainCfg, load_estimator_checkpoint(args.resume)["cfg"])
+    for field, value in (("variant", args.variant), ("epochs", args.epochs), ("device", args.device),
+                         ("batch_frames", args.batch_frames), ("lr", args.lr), ("num_workers", args.num_workers),
+                         ("seed", args.seed)):
+        if value is not None:
+            setattr(cfg, field, value)
+    if cfg.epochs < 1 or cfg.batch_frames < 1:
+        raise ReasanError(f"--epochs and --batch-frames must be >= 1, got {cfg.epochs} and {cfg.batch_frames}")
+    return cfg
+
+
+def train_main(argv: list[str]) -> dict:
+    """Parse ``argv`` (the options after ``reasan-train estimator``), train, optionally export.
+    Returns {"run_dir", "records" (per epoch trained), "export" (summary or None)}."""
+    args = build_parser().parse_args(argv)
+    cfg = resolve_cfg(args)
+    for split in ("train", "val"):
+        if not (args.data / split).is_dir():
+            raise ReasanError(f"--data {str(args.data)!r} has no {split}/ folder; collect it with reasan-train estimator --collect")
+    train_data, val_data = ShardDataset(args.data / "train"), ShardDataset(args.data / "val")
+    if args.run_dir is not None:
+        run_dir = args.run_dir
+    elif args.resume is not None:
+        run_dir = args.resume if args.resume.is_dir() else args.resume.parent
+    else:
+        run_dir = Path("runs") / f"estimator-{cfg.variant}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    trainer = EstimatorTrainer(cfg, train_data, val_data, run_dir, resume=args.resume)
+    print(f"training estimator {cfg.variant!r} on {len(train_data)} frames ({len(val_data)} validation) on "
+          f"{trainer.device}; checkpoints in {run_dir}")
+    records = trainer.train(max_minutes=args.minutes)
+    summary = None
+    if args.export is not None:
+        summary = export_estimator(run_dir / BEST, args.export)
+        print(f"exported {run_dir / BEST} to {args.export} (parity {summary['parity_max_abs_error']:.1e})")
+    return {"run_dir": run_dir, "records": records, "export": summary}

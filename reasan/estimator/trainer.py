@@ -1,0 +1,211 @@
+"""Supervised training of the estimator: AdamW, cosine learning-rate decay over the epochs, grad-norm
+clipping, one progress line per epoch, TensorBoard scalars and resumable checkpoints.
+
+A run folder holds ``last.pt`` (rewritten atomically after every epoch: model, optimizer, scheduler,
+epoch, best validation loss, config), ``best.pt`` (the same, for the epoch with the lowest validation
+loss) and the TensorBoard event files. Validation always uses the conservative loss, whatever loss the
+variant trains with, so that variants compare; it also reports the mean absolute ray error in metres.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import functools
+import math
+import time
+from pathlib import Path
+
+import torch
+import torch.nn as nn
+from torch.utils.data import DataLoader, Dataset
+from torch.utils.tensorboard import SummaryWriter
+
+from reasan import config
+from reasan.errors import ReasanError
+from reasan.estimator.loss import conservative_loss, huber_loss
+from reasan.estimator.model import GRID_SCALE_M, build_estimator
+from reasan.train.checkpoint import save_atomic
+
+CHECKPOINT_FORMAT = "reasan-estimator-checkpoint"
+LAST, BEST = "last.pt", "best.pt"
+
+
+@dataclasses.dataclass
+class EstimatorTrainCfg:
+    variant: str = "main"
+    """main, gru, convgru or agg (the main network trained with plain Huber loss)."""
+    lr: float = 1e-4
+    weight_decay: float = 1e-4
+    epochs: int = 100
+    """Length of the cosine schedule and of the run (a resume with more epochs stretches the schedule)."""
+    batch_frames: int = 256
+    """Samples (frames, each with its 15-frame history) per optimizer step, drawn at random."""
+    grad_clip: float = 1.0
+    """Max global gradient norm."""
+    seed: int = 0
+    num_workers: int = 0
+    """DataLoader worker processes."""
+    device: str | None = None
+    """Torch device; None = cuda if available, else cpu."""
+
+
+def _cosine(epoch: int, epochs: int) -> float:
+    """Learning-rate factor: 1 at epoch 0, 0 at ``epochs`` (cosine annealing to zero)."""
+    return 0.5 * (1.0 + math.cos(math.pi * min(epoch, epochs) / epochs))
+
+
+def resolve_device(device: str | None) -> str:
+    if device is None:
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ReasanError(f"device {device!r} but torch sees no CUDA device; use --device cpu")
+    return device
+
+
+def load_estimator_checkpoint(path: Path) -> dict:
+    """A ``last.pt``/``best.pt`` file, or a run folder's ``last.pt``; one-line error if it is not one."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / LAST
+    if not path.is_file():
+        raise ReasanError(f"no estimator checkpoint at {str(path)!r}; pass a run folder of reasan-train estimator or its .pt file")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # corrupt or foreign file
+        raise ReasanError(f"cannot read checkpoint {str(path)!r} ({type(err).__name__}); is it an estimator checkpoint?") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise ReasanError(f"{str(path)!r} is not an estimator checkpoint (written by reasan-train estimator)")
+    ckpt["path"] = str(path)
+    return ckpt
+
+
+def load_weights(model: nn.Module, ckpt: dict, variant: str) -> None:
+    """Load ``ckpt``'s weights into ``model`` (of ``variant``); one-line error if variant or shapes differ."""
+    if ckpt["variant"] != variant:
+        raise ReasanError(f"checkpoint {ckpt['path']!r} is of estimator variant {ckpt['variant']!r}, not {variant!r}; "
+                          f"pass --variant {ckpt['variant']} or start a new run")
+    own = model.state_dict()
+    theirs = ckpt["model"]
+    wrong = sorted(k for k in own.keys() | theirs.keys() if k not in own or k not in theirs or own[k].shape != theirs[k].shape)
+    if wrong:
+        raise ReasanError(f"checkpoint {ckpt['path']!r} does not fit the {variant!r} estimator: {len(wrong)} tensors "
+                          f"missing or of another shape (first {wrong[0]!r}); it is from another version")
+    model.load_state_dict(theirs)
+
+
+class EstimatorTrainer:
+    """Trains one estimator on ``train_data`` and validates on ``val_data`` (items (grid, imu, rays) as
+    ShardDataset's); checkpoints go to ``run_dir``. ``resume``: a run folder or checkpoint to continue
+    from (its variant must be ``cfg.variant``)."""
+
+    def __init__(self, cfg: EstimatorTrainCfg, train_data: Dataset, val_data: Dataset, run_dir: Path,
+                 resume: Path | None = None):
+        self.cfg, self.train_data, self.val_data = cfg, train_data, val_data
+        self.run_dir = Path(run_dir)
+        self.device = resolve_device(cfg.device)
+        torch.manual_seed(cfg.seed)
+        self.model = build_estimator(cfg.variant).to(self.device)
+        self.loss_fn = huber_loss if cfg.variant == "agg" else conservative_loss
+        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, functools.partial(_cosine, epochs=cfg.epochs))
+        self.epoch = 0
+        """Completed epochs."""
+        self.best_val_loss = math.inf
+        self.train_seconds = 0.0
+        if resume is not None:
+            self._resume(resume)
+
+    def _resume(self, path: Path) -> None:
+        ckpt = load_estimator_checkpoint(path)
+        load_weights(self.model, ckpt, self.cfg.variant)
+        self.optimizer.load_state_dict(ckpt["optimizer"])
+        self.scheduler.load_state_dict(ckpt["scheduler"])
+        self.epoch, self.best_val_loss = int(ckpt["epoch"]), float(ckpt["best_val_loss"])
+        self.train_seconds = float(ckpt["train_seconds"])
+        print(f"resumed from {ckpt['path']} at epoch {self.epoch}")
+
+    def _loader(self, data: Dataset, shuffle: bool, epoch: int) -> DataLoader:
+        generator = torch.Generator().manual_seed(self.cfg.seed + epoch) if shuffle else None
+        return DataLoader(data, batch_size=self.cfg.batch_frames, shuffle=shuffle, generator=generator,
+                          num_workers=self.cfg.num_workers, pin_memory=self.device.startswith("cuda"))
+
+    def _save(self, name: str, val_loss: float) -> None:
+        save_atomic({
+            "format": CHECKPOINT_FORMAT, "variant": self.cfg.variant, "epoch": self.epoch, "val_loss": val_loss,
+            "best_val_loss": self.best_val_loss, "train_seconds": self.train_seconds, "cfg": config.to_dict(self.cfg),
+            "model": self.model.state_dict(), "optimizer": self.optimizer.state_dict(),
+            "scheduler": self.scheduler.state_dict(),
+        }, self.run_dir / name)
+
+    def train_epoch(self, epoch: int) -> float:
+        """One pass over the training data; the mean training loss (the variant's loss)."""
+        self.model.train()
+        total, count = torch.zeros((), device=self.device), 0
+        for grid, imu, rays in self._loader(self.train_data, True, epoch):
+            grid, imu, rays = (x.to(self.device, non_blocking=True) for x in (grid, imu, rays))
+            loss = self.loss_fn(self.model(grid, imu), rays)
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.grad_clip)
+            self.optimizer.step()
+            total += loss.detach() * len(rays)
+            count += len(rays)
+        self.scheduler.step()
+        return float(total) / max(count, 1)
+
+    @torch.inference_mode()
+    def evaluate(self) -> tuple[float, float]:
+        """(conservative loss, mean absolute ray error in m) over the validation data, batch-size weighted."""
+        self.model.eval()
+        loss, abs_err, count = torch.zeros((), device=self.device), torch.zeros((), device=self.device), 0
+        for grid, imu, rays in self._loader(self.val_data, False, 0):
+            grid, imu, rays = (x.to(self.device, non_blocking=True) for x in (grid, imu, rays))
+            pred = self.model(grid, imu)
+            loss += conservative_loss(pred, rays) * len(rays)
+            abs_err += (pred - rays).abs().mean() * len(rays)
+            count += len(rays)
+        return float(loss) / count, float(abs_err) / count * GRID_SCALE_M
+
+    def train(self, max_minutes: float | None = None, verbose: bool = True) -> list[dict]:
+        """Train from the current epoch to ``cfg.epochs``; with ``max_minutes``, no epoch is started that
+        would (at the mean epoch time so far) end past the budget, but at least one runs. Returns one
+        record per epoch trained: epoch (1-based), train_loss, val_loss, val_mae_m, lr, seconds."""
+        epochs, records = self.cfg.epochs, []
+        writer = SummaryWriter(log_dir=str(self.run_dir), flush_secs=10)
+        started = time.time()
+        try:
+            for epoch in range(self.epoch, epochs):
+                elapsed = time.time() - started
+                mean_s = elapsed / len(records) if records else 0.0
+                if max_minutes is not None and records and elapsed + mean_s > max_minutes * 60.0:
+                    if verbose:
+                        print(f"time budget of {max_minutes:g} min reached after epoch {self.epoch}")
+                    break
+                t0 = time.time()
+                lr = self.optimizer.param_groups[0]["lr"]
+                train_loss = self.train_epoch(epoch)
+                if not math.isfinite(train_loss):
+                    raise ReasanError(f"training diverged at epoch {epoch + 1} (loss {train_loss}); lower the learning rate")
+                val_loss, mae_m = self.evaluate()
+                seconds = time.time() - t0
+                self.epoch, self.train_seconds = epoch + 1, self.train_seconds + seconds
+                if val_loss < self.best_val_loss:
+                    self.best_val_loss = val_loss
+                    self._save(BEST, val_loss)
+                self._save(LAST, val_loss)
+                for tag, value in (("Loss/train", train_loss), ("Loss/val", val_loss), ("Val/mae_m", mae_m), ("Train/lr", lr)):
+                    writer.add_scalar(tag, value, self.epoch)
+                records.append({"epoch": self.epoch, "train_loss": train_loss, "val_loss": val_loss, "val_mae_m": mae_m,
+                                "lr": lr, "seconds": seconds})
+                if verbose:
+                    done = time.time() - started
+                    eta_s = done / len(records) * (epochs - self.epoch)
+                    if max_minutes is not None:
+                        eta_s = min(eta_s, max(max_minutes * 60.0 - done, 0.0))
+                    print(f"epoch {self.epoch}/{epochs} | train {train_loss:.4f} | val {val_loss:.4f} "
+                          f"(best {self.best_val_loss:.4f}) | MAE {mae_m:.3f} m | lr {lr:.2e} | {seconds:.0f} s | "
+                          f"ETA {datetime.timedelta(seconds=int(eta_s))}", flush=True)
+        finally:
+            writer.close()
+        return records

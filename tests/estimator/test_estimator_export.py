@@ -1,0 +1,64 @@
+"""ONNX export of the main estimator: names, static shapes, metadata, torch/ONNX Runtime parity, refusal."""
+
+import json
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+import torch
+
+from reasan.errors import ReasanError
+from reasan.estimator.export import export_estimator
+from reasan.estimator.model import build_estimator
+from reasan.estimator.trainer import CHECKPOINT_FORMAT
+from reasan.train.checkpoint import save_atomic
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """A main-variant checkpoint whose BatchNorm statistics are not the identity (two training-mode passes)."""
+    torch.manual_seed(0)
+    model = build_estimator("main")
+    with torch.no_grad():
+        for _ in range(2):
+            model(torch.rand(4, 15, 30, 180), torch.randn(4, 15, 6))
+    path = tmp_path_factory.mktemp("ckpt") / "best.pt"
+    save_atomic({"format": CHECKPOINT_FORMAT, "variant": "main", "epoch": 7, "val_loss": 0.0123,
+                 "model": model.eval().state_dict()}, path)
+    return path, model
+
+
+def test_export_writes_a_matching_onnx_model(checkpoint, tmp_path):
+    path, model = checkpoint
+    summary = export_estimator(path, tmp_path)
+    assert {p.name for p in tmp_path.iterdir()} == {"estimator.onnx", "estimator.pt", "export.json"}
+    assert summary["parity_max_abs_error"] <= 1e-4
+
+    proto = onnx.load(str(tmp_path / "estimator.onnx"))
+    shapes = {v.name: [d.dim_value for d in v.type.tensor_type.shape.dim] for v in (*proto.graph.input, *proto.graph.output)}
+    assert shapes == {"grid": [1, 15, 30, 180], "imu": [1, 15, 6], "rays": [1, 180]}
+    assert proto.opset_import[0].version == 17
+    meta = json.loads({p.key: p.value for p in proto.metadata_props}["reasan"])
+    assert meta["family"] == "estimator" and meta["variant"] == "main" and meta["history_frames"] == 15
+    assert meta["grid_shape"] == [30, 180] and meta["grid_scale_m"] == 3.0
+    assert meta["imu_layout"] == ["projected_gravity"] * 3 + ["ang_vel_rad_s"] * 3
+    assert meta["epochs"] == 7 and meta["val_loss"] == pytest.approx(0.0123)
+    assert json.loads((tmp_path / "export.json").read_text())["variant"] == "main"
+
+    rng = np.random.default_rng(5)
+    grid = rng.uniform(0, 1, (1, 15, 30, 180)).astype(np.float32)
+    imu = rng.standard_normal((1, 15, 6)).astype(np.float32)
+    (rays,) = ort.InferenceSession(str(tmp_path / "estimator.onnx")).run(["rays"], {"grid": grid, "imu": imu})
+    with torch.inference_mode():
+        expected = model(torch.from_numpy(grid), torch.from_numpy(imu)).numpy()
+    assert np.abs(rays - expected).max() <= 1e-4
+
+    weights = torch.load(tmp_path / "estimator.pt", weights_only=True)
+    assert weights["variant"] == "main" and "optimizer" not in weights
+
+
+def test_export_is_refused_when_parity_fails(checkpoint, tmp_path):
+    with pytest.raises(ReasanError, match="export rejected"):  # a negative tolerance: any difference, even 0, fails
+        export_estimator(checkpoint[0], tmp_path, tolerance=-1.0)
+    assert list(tmp_path.iterdir()) == []

@@ -1,0 +1,87 @@
+"""Training on a tiny synthetic shard set (rays = nearest grid range per azimuth): the validation loss
+falls, checkpoints resume at the next epoch, a run exports, mismatched checkpoints are refused."""
+
+import numpy as np
+import pytest
+import torch
+
+from reasan.errors import ReasanError
+from reasan.estimator.cli import train_main
+from reasan.estimator.dataset import ShardDataset, ShardWriter
+from reasan.estimator.loss import huber_loss
+from reasan.estimator.trainer import EstimatorTrainCfg, EstimatorTrainer
+from reasan.train.checkpoint import save_atomic
+
+
+def write_split(out, steps, seed, worlds=4):
+    rng = np.random.default_rng(seed)
+    with ShardWriter(out, frames_per_shard=64) as writer:
+        for t in range(steps):
+            grid = rng.uniform(0.3, 3.0, (worlds, 30, 180))
+            rays = grid.min(axis=1) / 3.0
+            imu = np.concatenate([np.tile([0.0, 0.0, -1.0], (worlds, 1)), rng.normal(0, 0.3, (worlds, 3))], axis=1)
+            writer.add(grid, imu, rays, np.full(worlds, t % 25 == 0))
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("estimator-data")
+    write_split(root / "train", 50, seed=0)  # 200 frames
+    write_split(root / "val", 12, seed=1)  # 48 frames
+    return root
+
+
+def args(data, run, *extra):
+    return ["--data", str(data), "--run-dir", str(run), "--device", "cpu", "--batch-frames", "32", "--lr", "1e-3", *extra]
+
+
+def test_train_resume_and_export(data, tmp_path, capsys):
+    run = tmp_path / "run"
+    first = train_main(args(data, run, "--variant", "gru", "--epochs", "2"))
+    records = first["records"]
+    assert [r["epoch"] for r in records] == [1, 2]
+    assert records[1]["val_loss"] < records[0]["val_loss"]
+    assert {"best.pt", "last.pt"} <= {p.name for p in run.iterdir()}
+    assert list(run.glob("events.out.tfevents.*"))
+    out = capsys.readouterr().out
+    assert "epoch 2/2 | train" in out and "MAE" in out and "ETA" in out
+
+    second = train_main(args(data, run, "--resume", str(run), "--epochs", "3", "--export", str(tmp_path / "export")))
+    assert "at epoch 2" in capsys.readouterr().out
+    assert [r["epoch"] for r in second["records"]] == [3]
+    assert second["export"]["variant"] == "gru" and (tmp_path / "export" / "estimator.onnx").is_file()
+    assert second["export"]["epochs"] >= 1
+
+
+def test_resume_with_another_variant_is_a_one_line_error(data, tmp_path):
+    run = tmp_path / "run"
+    train_main(args(data, run, "--variant", "gru", "--epochs", "1"))
+    with pytest.raises(ReasanError, match="is of estimator variant 'gru', not 'convgru'; pass --variant gru") as err:
+        train_main(args(data, run, "--resume", str(run), "--variant", "convgru", "--epochs", "2"))
+    assert "\n" not in str(err.value)
+
+    ckpt = torch.load(run / "last.pt", weights_only=True)
+    ckpt["model"]["out.2.weight"] = torch.zeros(90, 512)
+    save_atomic(ckpt, tmp_path / "other.pt")
+    cfg = EstimatorTrainCfg(variant="gru", device="cpu")
+    with pytest.raises(ReasanError, match=r"does not fit the 'gru' estimator: 1 tensors .*'out\.2\.weight'"):
+        EstimatorTrainer(cfg, [], [], tmp_path / "new", resume=tmp_path / "other.pt")
+    with pytest.raises(ReasanError, match="not an estimator checkpoint"):
+        save_atomic({"model": {}}, tmp_path / "foreign.pt")
+        EstimatorTrainer(cfg, [], [], tmp_path / "new", resume=tmp_path / "foreign.pt")
+
+
+def test_time_budget_stops_after_one_epoch(data, tmp_path):
+    cfg = EstimatorTrainCfg(variant="gru", epochs=5, batch_frames=64, device="cpu")
+    trainer = EstimatorTrainer(cfg, ShardDataset(data / "val"), ShardDataset(data / "val"), tmp_path / "run")
+    assert len(trainer.train(max_minutes=1e-6, verbose=False)) == 1 and trainer.epoch == 1
+
+
+def test_agg_trains_the_main_network_with_huber_and_validates_conservatively(data, tmp_path):
+    val = ShardDataset(data / "val")
+    small = torch.utils.data.Subset(val, range(16))
+    trainer = EstimatorTrainer(EstimatorTrainCfg(variant="agg", epochs=1, batch_frames=16, device="cpu"),
+                               small, small, tmp_path / "run")
+    assert trainer.loss_fn is huber_loss
+    (record,) = trainer.train(verbose=False)
+    assert np.isfinite(record["val_loss"]) and record["val_mae_m"] > 0
