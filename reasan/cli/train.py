@@ -31,7 +31,7 @@ class TrainCfg:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="reasan-train", description=__doc__)
-    p.add_argument("task", help=f"one of: {', '.join(TASKS)}")
+    p.add_argument("task", help=f"one of: {', '.join(TASKS)}; also fit-response and estimator (see their --help)")
     p.add_argument("--device", default=None, help="torch device of the learner (default: cuda if available, else cpu)")
     p.add_argument("--backend", default=None, help="simulation backend: cpu (default without CUDA)")
     p.add_argument("--num-envs", type=int, default=None)
@@ -44,6 +44,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", type=Path, default=None, help="where checkpoints and logs go (default runs/<task>-<time>)")
     p.add_argument("--gpus", type=int, default=1, help="train on this many GPUs of this host (one process each, "
                                                        "torchrun + NCCL, gradients all-reduced)")
+    p.add_argument("--fidelity", choices=("kinematic", "physics"), default=None,
+                   help="shield/nav: planar response model (fast pre-training) or the loco policy in MuJoCo")
+    p.add_argument("--variant", default=None, help="shield: rea (default), stat (stage 1 only) or heu (Table I)")
+    p.add_argument("--loco", type=Path, default=None, help="shield/nav: the frozen loco model (default models/loco)")
     p.add_argument("--list-keys", action="store_true", help="print every --set key with its default and exit")
     return p
 
@@ -67,6 +71,13 @@ def resolve_cfg(args) -> tuple[TrainCfg, Path | None]:
         cfg.env.backend = args.backend
     if args.max_iterations is not None:
         cfg.agent.max_iterations = args.max_iterations
+    for flag, key, value in (("--fidelity", "fidelity", args.fidelity), ("--variant", "variant", args.variant),
+                             ("--loco", "loco_model", None if args.loco is None else str(args.loco))):
+        if value is None:
+            continue
+        if not hasattr(cfg.env, key):
+            raise ReasanError(f"{flag} does not apply to task {task.name!r}")
+        setattr(cfg.env, key, value)
     return cfg, resume_path
 
 
@@ -92,8 +103,38 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def fit_response_main(argv: list[str]) -> None:
+    """reasan-train fit-response: fit the kinematic fidelity's velocity response of a loco model."""
+    from reasan.tasks.response import fit_response
+
+    p = argparse.ArgumentParser(prog="reasan-train fit-response", description=fit_response_main.__doc__)
+    p.add_argument("--loco", type=Path, default=Path("models/loco"), help="loco model folder, checkpoint or run")
+    p.add_argument("--out", type=Path, default=None, help="JSON to write (default <loco folder>/response.json)")
+    p.add_argument("--repeats", type=int, default=4, help="worlds per commanded value")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args(argv)
+    out = args.out or (args.loco if args.loco.is_dir() else args.loco.parent) / "response.json"
+    model = fit_response(args.loco, repeats=args.repeats, seed=args.seed)
+    model.save(out)
+    names = ("v_x", "v_y", "w_z")
+    for k, name in enumerate(names):
+        print(f"{name}: rate {model.rate[k]:.3f}/step, noise {model.noise_std[k]:.3f}, steady state at the limits "
+              f"{model.steady_state[k][0]:+.2f} .. {model.steady_state[k][-1]:+.2f}")
+    print(f"wrote {out}")
+
+
+SUBCOMMANDS = {"fit-response": fit_response_main}
+
+
 @user_errors
 def main(argv=None) -> None:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in SUBCOMMANDS:
+        return SUBCOMMANDS[argv[0]](argv[1:])
+    if argv and argv[0] == "estimator":
+        from reasan.estimator.cli import estimator_main
+
+        return estimator_main(argv[1:])
     args = build_parser().parse_args(argv)
     task = get_task(args.task)
     if args.list_keys:
@@ -105,7 +146,7 @@ def main(argv=None) -> None:
             print(f"{key} = {value!r}")
         return
     if args.gpus > 1:
-        return launch_multi_gpu(args.gpus, argv if argv is not None else sys.argv[1:])
+        return launch_multi_gpu(args.gpus, argv)
     cfg, resume_path = resolve_cfg(args)
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     if device.startswith("cuda") and not torch.cuda.is_available():

@@ -75,3 +75,13 @@ def train_main(argv: list[str]) -> dict:
         summary = export_estimator(run_dir / BEST, args.export)
         print(f"exported {run_dir / BEST} to {args.export} (parity {summary['parity_max_abs_error']:.1e})")
     return {"run_dir": run_dir, "records": records, "export": summary}
+
+
+def estimator_main(argv: list[str]) -> None:
+    """reasan-train estimator [--collect ...]: collect LiDAR data with the shield running, or train on it."""
+    if "--collect" in argv:
+        from reasan.estimator.collect import collect_main
+
+        collect_main([a for a in argv if a != "--collect"])
+    else:
+        train_main(argv)

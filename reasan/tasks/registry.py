@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from reasan.errors import ReasanError
-from reasan.policies.agent import AgentCfg
+from reasan.policies.agent import AgentCfg, RayAgentCfg
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,24 @@ def _loco_stage2_cfg():
     return loco_stage2_cfg()
 
 
+def _shield_env(cfg):
+    from reasan.tasks.shield import ShieldEnv
+
+    return ShieldEnv(cfg)
+
+
+def _shield_cfg():
+    from reasan.tasks.shield import ShieldEnvCfg
+
+    return ShieldEnvCfg()
+
+
+def _shield_stage2_cfg():
+    from reasan.tasks.shield import shield_stage2_cfg
+
+    return shield_stage2_cfg()
+
+
 TASKS: dict[str, TaskSpec] = {
     spec.name: spec
     for spec in (
@@ -45,6 +63,10 @@ TASKS: dict[str, TaskSpec] = {
                  _loco_cfg, AgentCfg, _loco_env),
         TaskSpec("loco-stage2", "Go2 velocity tracking, stage 2 (heavier payloads, stronger pushes)", "loco",
                  _loco_stage2_cfg, AgentCfg, _loco_env),
+        TaskSpec("shield", "Safety shield, stage 1: static obstacles, random commands", "shield",
+                 _shield_cfg, RayAgentCfg, _shield_env),
+        TaskSpec("shield-stage2", "Safety shield, stage 2: + SoftChase obstacles by level, returning commands",
+                 "shield", _shield_stage2_cfg, RayAgentCfg, _shield_env),
     )
 }
 
