@@ -9,8 +9,8 @@ from pathlib import Path
 from reasan.cli import user_errors
 from reasan.robots.go2 import go2
 from reasan.errors import ReasanError
+from reasan.paths import MODELS_DIR
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 SCENARIOS = ("walk",)
 """Scenarios available now; the obstacle scenarios arrive with the shield and nav modules."""
 

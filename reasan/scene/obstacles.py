@@ -113,8 +113,11 @@ class ObstaclePool:
         dev = self.sim.device
         if slots is None:
             slots = torch.arange(center_xy_m.shape[1], device=dev)
-        mocap = self.mocap_index[slots.to(dev)][None, :]
-        w = slice(None) if world_ids is None else world_ids.to(dev)[:, None]
+        mocap = self.mocap_index[slots.to(dev)]
+        if world_ids is None:  # every world: (N, D) through a plain slice and the slot index
+            w = slice(None)
+        else:
+            w, mocap = world_ids.to(dev)[:, None], mocap[None, :]
         pos = self.sim.mocap_pos[w, mocap]
         pos[..., 0:2] = center_xy_m.to(dev).to(pos)
         self.sim.mocap_pos[w, mocap] = pos

@@ -16,6 +16,7 @@ from pathlib import Path
 import torch
 
 from reasan.errors import ReasanError
+from reasan.paths import resolve_model_path
 from reasan.scene.layouts import ObstacleLayout
 from reasan.sim.kinematic import KinematicSim, ResponseModel
 
@@ -139,6 +140,7 @@ class PhysicsBody(Body):
         from reasan.sim import make_sim
         from reasan.tasks.loco import ACTOR_OBS_DIM, LocoEnv, LocoEnvCfg, go2_pd_joints
 
+        loco_model = resolve_model_path(loco_model)
         check_loco_layout(loco_model)
         model = go2_model_with_obstacles(num_obstacle_slots)
         self.sim = make_sim(model, num_worlds, go2_pd_joints(model), backend=backend, device=sim_device,

@@ -19,6 +19,7 @@ import torch
 from tensordict import TensorDict
 
 from reasan.errors import ReasanError
+from reasan.paths import resolve_model_path
 from reasan.policies.frozen import LOCO_COMMAND_LIMITS
 from reasan.raycast.fan import LAYER_HEIGHTS_M, NUM_RAYS, fan_angles_rad
 from reasan.raycast.fan_torch import cast_fan_single_origin
@@ -148,7 +149,7 @@ def check_cfg(cfg: ShieldEnvCfg) -> None:
 
 
 def response_path(cfg: ShieldEnvCfg) -> Path:
-    return Path(cfg.response_model) if cfg.response_model else Path(cfg.loco_model) / "response.json"
+    return resolve_model_path(cfg.response_model or Path(cfg.loco_model) / "response.json")
 
 
 def nearest_obstacles(layout: ObstacleLayout, xy: torch.Tensor, k: int) -> torch.Tensor:
@@ -332,8 +333,8 @@ class ShieldEnv(BatchedEnv):
         origin = torch.zeros(k, 2, device=self.device)
         self.motion.reset(env_ids, origin)
         lay.center_xy_m[env_ids[:, None], self.dynamic_slots[None, :]] = self.motion.pos[env_ids]
-        self.body.write_obstacles(env_ids, lay.select(env_ids))
         self.body.reset(env_ids, self._rand(-math.pi, math.pi, (k,)))
+        self.body.write_obstacles(env_ids, lay.select(env_ids))  # after the reset, which restores the model's mocap poses
         for buf in (self.actions, self.prev_actions, self.prev_prev_actions):
             buf[env_ids] = 0.0
         self._resample_commands(env_ids)
