@@ -14,14 +14,21 @@ from pathlib import Path
 import torch
 
 
+PROVENANCE_KEYS = ("checkpoint", "task", "family", "iteration", "total_env_steps", "train_seconds",
+                   "parity_max_abs_error")
+"""export.json keys that describe where the model came from rather than how to run it."""
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("model_dir", type=Path)
-    p.add_argument("--eval", type=Path, required=True, help="JSON written by reasan-play walk --eval --out")
+    p.add_argument("--eval", type=Path, required=True, help="evaluation JSON (reasan-play walk --eval --out, reasan-play shield-bench --out)")
     p.add_argument("--trained-on", required=True, help="hardware, e.g. '2-core CPU (dev machine)'")
     p.add_argument("--minutes", type=float, required=True, help="wall-clock training minutes")
     p.add_argument("--gpu-minutes", type=float, default=0.0)
     p.add_argument("--notes", default="")
+    p.add_argument("--stages", type=Path, nargs="*", default=[],
+                   help="checkpoints that ended earlier training stages (their iterations and minutes are listed)")
     args = p.parse_args()
     export = json.loads((args.model_dir / "export.json").read_text())
     card = {
@@ -35,14 +42,19 @@ def main() -> None:
         "gpu_minutes": args.gpu_minutes,
         "onnx_parity_max_abs_error": export["parity_max_abs_error"],
         "evaluation": json.loads(args.eval.read_text()),
-        "interface": {k: export[k] for k in ("obs_dim", "num_actions", "rnn_hidden_dim", "obs_layout", "command_scale",
-                                             "joint_names", "default_joint_pos_rad", "kp", "kd", "action_scale",
-                                             "hip_scale_factor", "action_smoothing", "policy_dt_s")},
+        "interface": {k: v for k, v in export.items() if k not in PROVENANCE_KEYS},
         "notes": args.notes,
     }
     infos = torch.load(args.model_dir / "policy.pt", map_location="cpu", weights_only=False)["infos"]
     card["config"] = {"env": infos["env_cfg"], "agent": infos["agent_cfg"]}
     card["source_checkpoint"] = Path(export["checkpoint"]).name
+    card["stages"] = []
+    for stage in args.stages:
+        ckpt = torch.load(stage, map_location="cpu", weights_only=False)
+        info = ckpt["infos"]
+        card["stages"].append({"checkpoint": stage.name, "task": info["task"], "iterations": int(ckpt["iter"]) + 1,
+                               "fidelity": info["env_cfg"].get("fidelity"), "env_steps": info.get("total_env_steps"),
+                               "train_minutes": round(info.get("train_seconds", 0.0) / 60.0, 1)})
     (args.model_dir / "card.json").write_text(json.dumps(card, indent=2) + "\n")
     print(f"wrote {args.model_dir / 'card.json'}")
 

@@ -1,5 +1,5 @@
-"""reasan-bench sim|raycast|pipeline: env-steps/s of the loco task (physics only, + policy inference, + PPO
-training); ray-casting ms per call; deployed-pipeline latency per 50 Hz tick and module on one CPU core."""
+"""reasan-bench sim|shield|raycast|pipeline: env-steps/s of the loco task (physics only, + policy inference, + PPO
+training) and of the shield task in both fidelities; ray-casting ms per call; deployed-pipeline latency per 50 Hz tick and module on one CPU core."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import torch
 from reasan.cli import user_errors
 from reasan.errors import ReasanError
 
-TARGETS = ("sim", "raycast", "pipeline")
+TARGETS = ("sim", "shield", "raycast", "pipeline")
 
 
 def _rate(fn, steps: int, num_envs: int) -> float:
@@ -27,11 +27,37 @@ def _rate(fn, steps: int, num_envs: int) -> float:
     return steps * num_envs / (time.perf_counter() - start)
 
 
+def _policy_rates(task_name: str, env_cfg, env, device: str, steps: int, train_iterations: int) -> tuple[float, float]:
+    """env-steps/s of (env + policy inference) and of PPO training (collection + update) with a fresh policy."""
+    from reasan.tasks.registry import get_task
+    from reasan.train.runner import Trainer
+
+    task = get_task(task_name)
+    agent = task.agent_cfg()
+    with tempfile.TemporaryDirectory() as tmp:
+        trainer = Trainer(task, env_cfg, agent, env, Path(tmp), device=device)
+        policy = trainer.runner.get_inference_policy(device)
+        obs = env.get_observations().to(device)
+
+        def act_step():
+            nonlocal obs
+            with torch.inference_mode():
+                actions = policy(obs)
+            obs = env.step(actions.to(env.device))[0].to(device)
+
+        inference = _rate(act_step, steps, env.num_envs)
+        if device.startswith("cuda"):
+            torch.cuda.reset_peak_memory_stats()
+        trainer.train(1, verbose=False)  # warm-up iteration
+        start = time.perf_counter()
+        trainer.train(train_iterations, verbose=False)
+        training = train_iterations * agent.num_steps_per_env * env.num_envs / (time.perf_counter() - start)
+    return inference, training
+
+
 def bench_sim(num_envs: int, backend: str | None, device: str, steps: int, threads: int, train_iterations: int) -> dict:
     from reasan.robots.go2 import go2
     from reasan.tasks.loco import LocoEnv, LocoEnvCfg
-    from reasan.tasks.registry import get_task
-    from reasan.train.runner import Trainer
 
     cfg = LocoEnvCfg(num_envs=num_envs, backend=backend, num_threads=threads)
     env = LocoEnv(cfg)
@@ -42,29 +68,27 @@ def bench_sim(num_envs: int, backend: str | None, device: str, steps: int, threa
 
     physics = _rate(physics_step, steps, num_envs)
 
-    task = get_task("loco")
-    agent = task.agent_cfg()
-    with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer(task, cfg, agent, env, Path(tmp), device=device)
-        policy = trainer.runner.get_inference_policy(device)
-        obs = env.get_observations().to(device)
-
-        def act_step():
-            nonlocal obs
-            with torch.inference_mode():
-                actions = policy(obs)
-            obs = env.step(actions.to(env.device))[0].to(device)
-
-        inference = _rate(act_step, steps, num_envs)
-        if device.startswith("cuda"):
-            torch.cuda.reset_peak_memory_stats()
-        trainer.train(1, verbose=False)  # warm-up iteration
-        start = time.perf_counter()
-        trainer.train(train_iterations, verbose=False)
-        training = train_iterations * agent.num_steps_per_env * num_envs / (time.perf_counter() - start)
+    inference, training = _policy_rates("loco", cfg, env, device, steps, train_iterations)
     peak_gb = torch.cuda.max_memory_allocated() / 2**30 if device.startswith("cuda") else float("nan")
     return {"num_envs": num_envs, "backend": env.sim.backend, "threads": getattr(env.sim, "num_threads", 0),
             "physics": physics, "inference": inference, "training": training, "peak_gpu_gb": peak_gb}
+
+
+def bench_shield(num_envs: int, fidelity: str, backend: str | None, device: str, steps: int,
+                 train_iterations: int) -> dict:
+    """Shield task env-steps/s in one fidelity: env alone (pass-through commands; physics includes the frozen
+    loco policy), + shield policy inference, + PPO training."""
+    from reasan.tasks.shield import ShieldEnv, ShieldEnvCfg
+
+    cfg = ShieldEnvCfg(num_envs=num_envs, fidelity=fidelity, stage=2, backend=backend,
+                       sim_device="cuda" if device.startswith("cuda") else "cpu")
+    cfg.curriculum.fixed_level = 9  # 3 moving obstacles: the costliest scene
+    env = ShieldEnv(cfg)
+    env_rate = _rate(lambda: env.step(env.commands.clone()), steps, num_envs)
+    inference, training = _policy_rates("shield-stage2", cfg, env, device, steps, train_iterations)
+    peak_gb = torch.cuda.max_memory_allocated() / 2**30 if device.startswith("cuda") else float("nan")
+    return {"num_envs": num_envs, "fidelity": fidelity, "backend": env.sim.backend, "env": env_rate,
+            "inference": inference, "training": training, "peak_gpu_gb": peak_gb}
 
 
 def _ms_per_call(fn, device: str, repeats: int = 5) -> float:
@@ -252,6 +276,7 @@ def main(argv=None) -> None:
     p.add_argument("--steps", type=int, default=50, help="policy steps per measurement")
     p.add_argument("--threads", type=int, default=0, help="cpu backend threads (0 = all cores)")
     p.add_argument("--train-iterations", type=int, default=2)
+    p.add_argument("--fidelity", nargs="+", default=["kinematic", "physics"], help="shield: fidelities to measure")
     p.add_argument("--num-worlds", type=int, nargs="+", default=None, help="raycast: worlds per call "
                                                                            "(default 4096 on cuda, 256 on cpu)")
     p.add_argument("--models-dir", type=Path, default=Path("models"), help="pipeline: folder of exported modules "
@@ -284,6 +309,16 @@ def main(argv=None) -> None:
         return
     cpu = f"{os.cpu_count()} cores ({platform.processor() or platform.machine()})"
     gpu = torch.cuda.get_device_name() if device.startswith("cuda") else "none"
+    if args.target == "shield":
+        print(f"shield task (stage 2, level 9); CPU: {cpu}; GPU: {gpu}; learner on {device}")
+        print(f"{'envs':>6} {'fidelity':>10} {'backend':>10} {'env':>10} {'+inference':>12} {'+training':>12} {'peak GPU GB':>12}")
+        for fidelity in args.fidelity:
+            for n in args.num_envs:
+                r = bench_shield(n, fidelity, args.backend, device, args.steps, args.train_iterations)
+                print(f"{r['num_envs']:>6} {r['fidelity']:>10} {r['backend']:>10} {r['env']:>10,.0f} {r['inference']:>12,.0f} "
+                      f"{r['training']:>12,.0f} {r['peak_gpu_gb']:>12.2f}", flush=True)
+        print("figures are env-steps/s (one env-step = one 50 Hz policy step of one robot)")
+        return
     print(f"loco task, policy step = 4 physics substeps of 5 ms; CPU: {cpu}; GPU: {gpu}; learner on {device}")
     print(f"{'envs':>6} {'backend':>8} {'threads':>8} {'physics':>12} {'+inference':>12} {'+training':>12} {'peak GPU GB':>12}")
     for n in args.num_envs:

@@ -11,8 +11,11 @@ from reasan.robots.go2 import go2
 from reasan.errors import ReasanError
 from reasan.paths import MODELS_DIR
 
-SCENARIOS = ("walk",)
-"""Scenarios available now; the obstacle scenarios arrive with the shield and nav modules."""
+SCENARIOS = ("walk", "herding", "softchase", "shield-bench")
+"""Scenarios available now; the navigation scenarios arrive with the nav module."""
+SHIELD_SCENARIOS = {"herding": ("herding",), "softchase": ("softchase",),
+                    "shield-bench": ("herding", "softchase", "free_space")}
+"""Shield scenarios: the benchmark parts each runs (reasan.eval.shield_eval), for the shield and pass-through."""
 
 
 def default_loco_model() -> Path:
@@ -50,6 +53,36 @@ def render_scene_png(name: str, path: Path, seed: int) -> None:
     print(f"{name} (seed {seed}): {path}")
 
 
+def run_shield_scenarios(args) -> dict:
+    from reasan.eval import shield_eval
+
+    if args.episodes < 1 or args.seeds < 1:
+        raise ReasanError(f"--episodes and --seeds must be at least 1 (got {args.episodes} and {args.seeds})")
+    loco = args.loco or MODELS_DIR / "loco"
+    shield_eval.check_loco(loco)
+    shield = shield_eval.load_shield(args.shield or MODELS_DIR / "shield", batch=args.episodes)
+    bench = shield_eval.ShieldBenchCfg(episodes=args.episodes, seeds=tuple(range(args.seed, args.seed + args.seeds)),
+                                       loco_model=str(loco))
+    policies = {shield_eval.REA: shield, shield_eval.PASS_THROUGH: shield_eval.PassThrough(args.episodes)}
+    recorder = None
+    if args.video is not None:
+        from reasan.eval.video import VideoRecorder
+
+        recorder = VideoRecorder(args.video, policy_hz=1.0 / go2.POLICY_DT_S)
+    try:
+        results = shield_eval.run_benchmark(policies, bench, SHIELD_SCENARIOS[args.scenario],
+                                            progress=lambda what: print(f"running {what}", flush=True),
+                                            frame_callback=recorder and recorder.capture)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    results["config"]["shield"] = str(args.shield or MODELS_DIR / "shield")
+    print(shield_eval.format_results(results))
+    if recorder is not None:
+        print(f"video (world 0, {shield_eval.REA}, first seed): {args.video}")
+    return results
+
+
 @user_errors
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="reasan-play", description=__doc__)
@@ -60,9 +93,17 @@ def main(argv=None) -> None:
     p.add_argument("--policy", type=Path, default=None, help="loco model: .onnx, checkpoint or run folder "
                                                               "(default models/loco/policy.onnx)")
     p.add_argument("--eval", action="store_true", help="walk: the randomised tracking benchmark instead of the tour")
-    p.add_argument("--episodes", type=int, default=100, help="--eval: number of 20 s episodes")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--video", type=Path, default=None, help="write an mp4 of the run (tour only)")
+    p.add_argument("--episodes", type=int, default=100, help="--eval: number of 20 s episodes; shield scenarios: "
+                                                               "trials per seed (parallel worlds)")
+    p.add_argument("--seed", type=int, default=0, help="(first) seed")
+    p.add_argument("--seeds", type=int, default=1, help="shield scenarios: number of seeds (seed, seed+1, ...); "
+                                                        "rates are mean ± std over them")
+    p.add_argument("--shield", type=Path, default=None, help="shield scenarios: shield model (.onnx, checkpoint, run "
+                                                              "folder or exported folder; default models/shield)")
+    p.add_argument("--loco", type=Path, default=None, help="shield scenarios: the frozen loco model under the shield "
+                                                            "(default models/loco)")
+    p.add_argument("--video", type=Path, default=None, help="write an mp4 of the run (walk tour; shield scenarios: "
+                                                             "world 0 of the shield's first seed, each part)")
     p.add_argument("--out", type=Path, default=None, help="write the results as JSON")
     args = p.parse_args(argv)
     if args.scene is not None:
@@ -71,6 +112,11 @@ def main(argv=None) -> None:
         raise ReasanError(f"no scenario given; valid scenarios: {', '.join(SCENARIOS)} (or --scene NAME --render FILE.png)")
     if args.scenario not in SCENARIOS:
         raise ReasanError(f"unknown scenario {args.scenario!r}; valid scenarios: {', '.join(SCENARIOS)}")
+    if args.scenario in SHIELD_SCENARIOS:
+        summary = run_shield_scenarios(args)
+        if args.out is not None:
+            args.out.write_text(json.dumps(summary, indent=2) + "\n")
+        return None
     from reasan.deploy.policy import load_policy
     from reasan.eval import walk
 

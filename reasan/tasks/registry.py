@@ -56,6 +56,22 @@ def _shield_stage2_cfg():
     return shield_stage2_cfg()
 
 
+def _nav_env(cfg):
+    from reasan.tasks.nav import NavEnv
+
+    return NavEnv(cfg)
+
+
+def _nav_cfg():
+    from reasan.tasks.nav import NavEnvCfg
+
+    return NavEnvCfg()
+
+
+def _nav_agent_cfg() -> RayAgentCfg:
+    return RayAgentCfg(max_iterations=10000)
+
+
 TASKS: dict[str, TaskSpec] = {
     spec.name: spec
     for spec in (
@@ -67,6 +83,8 @@ TASKS: dict[str, TaskSpec] = {
                  _shield_cfg, RayAgentCfg, _shield_env),
         TaskSpec("shield-stage2", "Safety shield, stage 2: + SoftChase obstacles by level, returning commands",
                  "shield", _shield_stage2_cfg, RayAgentCfg, _shield_env),
+        TaskSpec("nav", "Navigation over the frozen shield and loco: Scatter (+ ping-pong obstacles by level) "
+                 "and Maze goals with Dijkstra guidance", "nav", _nav_cfg, _nav_agent_cfg, _nav_env),
     )
 }
 
