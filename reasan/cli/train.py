@@ -48,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="shield/nav: planar response model (fast pre-training) or the loco policy in MuJoCo")
     p.add_argument("--variant", default=None, help="shield: rea (default), stat (stage 1 only) or heu (Table I)")
     p.add_argument("--loco", type=Path, default=None, help="shield/nav: the frozen loco model (default models/loco)")
+    p.add_argument("--shield", type=Path, default=None, help="nav: the frozen shield model (default models/shield)")
     p.add_argument("--list-keys", action="store_true", help="print every --set key with its default and exit")
     return p
 
@@ -72,7 +73,8 @@ def resolve_cfg(args) -> tuple[TrainCfg, Path | None]:
     if args.max_iterations is not None:
         cfg.agent.max_iterations = args.max_iterations
     for flag, key, value in (("--fidelity", "fidelity", args.fidelity), ("--variant", "variant", args.variant),
-                             ("--loco", "loco_model", None if args.loco is None else str(args.loco))):
+                             ("--loco", "loco_model", None if args.loco is None else str(args.loco)),
+                             ("--shield", "shield_model", None if args.shield is None else str(args.shield))):
         if value is None:
             continue
         if not hasattr(cfg.env, key):

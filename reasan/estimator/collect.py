@@ -40,6 +40,7 @@ from pathlib import Path
 import torch
 
 from reasan.errors import ReasanError
+from reasan.paths import MODELS_DIR, resolve_model_path
 from reasan.estimator.dataset import ShardWriter
 from reasan.raycast.fan import LAYER_HEIGHTS_M, MULTI_ORIGINS_XY_M, fan_angles_rad, fan_origins_w
 from reasan.raycast.lidar import noisy_ranges
@@ -54,7 +55,6 @@ try:
 except ImportError:
     wp = None
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 PASSTHROUGH = "passthrough"
 """--shield value that uses the input command itself as the safe command (before a shield is trained)."""
 GT_RAY_CLIP_M = 3.0
@@ -340,14 +340,6 @@ class Mid360:
         return bin_points(points, valid)
 
 
-def resolve_model(path: str | Path) -> Path:
-    """A model path as given, else (relative and missing) under the repository's models/ folder."""
-    path = Path(path)
-    if not path.exists() and not path.is_absolute() and (MODELS_DIR.parent / path).exists():
-        return MODELS_DIR.parent / path
-    return path
-
-
 class Collector:
     """N worlds of the physics shield env under a shield policy, producing one estimator frame per world
     and step: ``step() -> (grid_m (N, 30, 180), imu (N, 6), rays (N, 180), episode_start (N,) bool)``."""
@@ -359,7 +351,7 @@ class Collector:
         if wp is None:
             raise ReasanError("data collection casts rays with warp-lang: pip install warp-lang==1.20.1")
         cfg = ShieldEnvCfg(num_envs=num_envs, seed=seed, fidelity="physics", stage=2,
-                           loco_model=str(resolve_model(loco_model)), backend=backend, sim_device="cpu",
+                           loco_model=str(resolve_model_path(loco_model)), backend=backend, sim_device="cpu",
                            num_threads=num_threads)
         cfg.curriculum.fixed_level = COLLECT_LEVEL
         cfg.motion.speed_range_m_s = COLLECT_OBSTACLE_SPEED_M_S
@@ -381,7 +373,7 @@ class Collector:
         from reasan.policies.frozen import load_frozen
         from reasan.tasks.bodies import loco_policy_path
 
-        path = resolve_model(shield)
+        path = resolve_model_path(shield)
         if not path.exists():
             raise ReasanError(f"shield model {str(path)!r} not found; train and export one (reasan-export RUN --out "
                               f"models/shield) or pass --shield {PASSTHROUGH}")

@@ -135,8 +135,9 @@ class NavSceneCfg:
     maze_max_path_cells: int = mz.DEFAULT_MAX_PATH_CELLS
     goal_jitter_m: float = 0.25
     """U(+-) per axis per reset."""
-    nearest_for_rays: int = 48
-    """Rays and footprint contacts use each world's this-many nearest obstacles (exact footprint distance)."""
+    nearest_for_rays: int = 32
+    """Rays and footprint contacts use each world's this-many nearest obstacles (exact footprint distance):
+    exact for the 3 m actor rays; in Scatter about 10 % of the 6 m critic rays miss a pillar beyond ~3.5 m."""
     physics_static_radius_m: float = 8.0
     physics_max_static: int = 128
     """Physics only: the MuJoCo pool holds the nearest physics_max_static static obstacles within
@@ -352,9 +353,9 @@ class SceneBank:
                          self.goal_xy.to(device), self.guidance.to(device))
 
 
-def scatter_bank(cfg: NavSceneCfg, seed: int) -> SceneBank:
+def scatter_bank(cfg: NavSceneCfg, seed: int, device="cpu") -> SceneBank:
     """Scatter layouts, (spawn, goal) pairs among free cell centres within scatter_goal_dist_m, and guidance
-    over an occupancy grid of scatter_cell_m / scatter_guidance_subcells cells."""
+    over an occupancy grid of scatter_cell_m / scatter_guidance_subcells cells (computed on ``device``)."""
     n, p = cfg.scatter_bank_size, cfg.pairs_per_layout
     static = scatter(n, seed, cell_m=cfg.scatter_cell_m, area_m=cfg.scatter_area_m, num_dynamic_max=0,
                      wall_prob=cfg.scatter_wall_prob)
@@ -363,7 +364,8 @@ def scatter_bank(cfg: NavSceneCfg, seed: int) -> SceneBank:
     ticks = lo + (np.arange(cells) + 0.5) * cfg.scatter_cell_m
     cx, cy = np.meshgrid(ticks, ticks)
     centres = np.stack([cx.ravel(), cy.ravel()], axis=-1)  # (C, 2)
-    free = (static.signed_distance(torch.as_tensor(centres, dtype=torch.float32)) > cfg.spawn_clear_m).numpy()
+    work = static.to(device)
+    free = (work.signed_distance(torch.as_tensor(centres, dtype=torch.float32)) > cfg.spawn_clear_m).cpu().numpy()
     rng = np.random.default_rng(seed + 7919)
     dist = np.hypot(*(centres[:, None] - centres[None]).transpose(2, 0, 1))  # (C, C)
     ok_dist = (dist >= cfg.scatter_goal_dist_m[0]) & (dist <= cfg.scatter_goal_dist_m[1])
@@ -380,7 +382,7 @@ def scatter_bank(cfg: NavSceneCfg, seed: int) -> SceneBank:
     sub = cfg.scatter_guidance_subcells
     g_cell = cfg.scatter_cell_m / sub
     side = cells * sub
-    occ = occupancy_grid(static, g_cell, (lo, lo), (side, side), inflate_m=cfg.scatter_guidance_inflate_m)
+    occ = occupancy_grid(work, g_cell, (lo, lo), (side, side), inflate_m=cfg.scatter_guidance_inflate_m)
     occ = occ[lay_idx].copy()
     goal_xy = centres[goal_c]
     goal_cell = np.floor((goal_xy[:, ::-1] - lo) / g_cell).astype(np.int64)  # (row from y, col from x)
@@ -467,7 +469,8 @@ class NavEnv(BatchedEnv):
     def __init__(self, cfg: NavEnvCfg):
         check_cfg(cfg)
         n, sc = cfg.num_envs, cfg.scene
-        banks = [scatter_bank(sc, cfg.seed), maze_bank(sc, cfg.seed + 1)]
+        bank_device = "cuda" if cfg.sim_device.startswith("cuda") and torch.cuda.is_available() else "cpu"
+        banks = [scatter_bank(sc, cfg.seed, bank_device), maze_bank(sc, cfg.seed + 1)]
         num_static = max(b.layout.max_obstacles for b in banks)
         num_dyn = cfg.curriculum.max_dynamic
         self.num_pool_static = min(num_static, sc.physics_max_static) if cfg.fidelity == "physics" else num_static
@@ -641,7 +644,7 @@ class NavEnv(BatchedEnv):
 
     # -- resets, curriculum --------------------------------------------------------------------------
     def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float]:
-        cfg, sc, cur, dev = self.cfg, self.cfg.scene, self.cfg.curriculum, self.device
+        sc, cur, dev = self.cfg.scene, self.cfg.curriculum, self.device
         k = int(env_ids.numel())
         log = self._update_levels(env_ids)
         lay = self.layout
