@@ -32,8 +32,13 @@ def user_error(main, argv, capsys) -> str:
 
 
 def test_train_unknown_task(capsys):
-    msg = user_error(train_cli.main, ["nav"], capsys)
-    assert "unknown task 'nav'" in msg and "valid tasks: loco, loco-stage2" in msg
+    msg = user_error(train_cli.main, ["walk"], capsys)
+    assert "unknown task 'walk'" in msg and "valid tasks: loco, loco-stage2, shield" in msg
+
+
+def test_train_nav_without_a_shield_names_the_missing_model(capsys):
+    msg = user_error(train_cli.main, ["nav", "--shield", "no_such_shield"], capsys)
+    assert "no_such_shield" in msg and "reasan-train shield" in msg
 
 
 def test_train_unknown_set_key_names_closest(capsys):

@@ -312,11 +312,11 @@ def test_stage2_cfg_and_registry():
     assert s2.domain_rand.push_interval_s == 2.0 and s2.domain_rand.push_vel_m_s == 1.5
     assert s2.commands.ang_vel_z_range_rad_s == (-2.0, 2.0)
     assert s2.commands.resample_interval_s == (2.0, 3.0)
-    assert set(TASKS) == {"loco", "loco-stage2"}
+    assert {"loco", "loco-stage2", "shield", "shield-stage2", "nav"} <= set(TASKS)
     assert get_task("loco-stage2").env_cfg() == s2
     assert get_task("loco").family == get_task("loco-stage2").family == "loco"
     with pytest.raises(ReasanError, match="valid tasks: loco, loco-stage2"):
-        get_task("nav")
+        get_task("walk")
 
 
 def test_curriculum_promotes_and_demotes_by_distance(make_loco_cfg):
