@@ -138,11 +138,14 @@ class EstimatorTrainer:
             "scheduler": self.scheduler.state_dict(),
         }, self.run_dir / name)
 
-    def train_epoch(self, epoch: int) -> float:
-        """One pass over the training data; the mean training loss (the variant's loss)."""
+    def train_epoch(self, epoch: int, progress_every_s: float | None = None) -> float:
+        """One pass over the training data; the mean training loss (the variant's loss). With
+        progress_every_s, a progress line (batch, running loss, epoch ETA) at most that often."""
         self.model.train()
         total, count = torch.zeros((), device=self.device), 0
-        for grid, imu, rays in self._loader(self.train_data, True, epoch):
+        loader = self._loader(self.train_data, True, epoch)
+        started = last_print = time.time()
+        for batch, (grid, imu, rays) in enumerate(loader, start=1):
             grid, imu, rays = (x.to(self.device, non_blocking=True) for x in (grid, imu, rays))
             loss = self.loss_fn(self.model(grid, imu), rays)
             self.optimizer.zero_grad(set_to_none=True)
@@ -151,6 +154,12 @@ class EstimatorTrainer:
             self.optimizer.step()
             total += loss.detach() * len(rays)
             count += len(rays)
+            now = time.time()
+            if progress_every_s is not None and now - last_print >= progress_every_s:
+                last_print = now
+                eta_s = (now - started) / batch * (len(loader) - batch)
+                print(f"  epoch {epoch + 1} batch {batch}/{len(loader)} | loss {float(total) / count:.4f} | "
+                      f"epoch ETA {datetime.timedelta(seconds=int(eta_s))}", flush=True)
         self.scheduler.step()
         return float(total) / max(count, 1)
 
@@ -184,7 +193,7 @@ class EstimatorTrainer:
                     break
                 t0 = time.time()
                 lr = self.optimizer.param_groups[0]["lr"]
-                train_loss = self.train_epoch(epoch)
+                train_loss = self.train_epoch(epoch, progress_every_s=30.0 if verbose else None)
                 if not math.isfinite(train_loss):
                     raise ReasanError(f"training diverged at epoch {epoch + 1} (loss {train_loss}); lower the learning rate")
                 val_loss, mae_m = self.evaluate()
