@@ -1,9 +1,14 @@
-"""reasan-play <scenario>: run shipped (or your) models in CPU MuJoCo and print what they did."""
+"""reasan-play <scenario>: run shipped (or your) models in CPU MuJoCo and print what they did.
+
+Scenarios: walk (loco tour / --eval benchmark), herding, softchase, shield-bench (the shield benchmark), the
+navigation scenarios scasparse, scadense, maze, dymaze, hold, multirobot (reasan.eval.scenarios) and paper
+(Tables I and II into docs/results.md, reasan.eval.paper)."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from reasan.cli import user_errors
@@ -11,8 +16,10 @@ from reasan.robots.go2 import go2
 from reasan.errors import ReasanError
 from reasan.paths import MODELS_DIR
 
-SCENARIOS = ("walk", "herding", "softchase", "shield-bench")
-"""Scenarios available now; the navigation scenarios arrive with the nav module."""
+NAV_SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot")
+SCENARIOS = ("walk", "herding", "softchase", "shield-bench", *NAV_SCENARIOS, "paper")
+NAV_EPISODES, PAPER_EPISODES, PAPER_SEEDS = 10, 5, 2
+"""Default --episodes of the navigation scenarios and of paper (with its default --seeds)."""
 SHIELD_SCENARIOS = {"herding": ("herding",), "softchase": ("softchase",),
                     "shield-bench": ("herding", "softchase", "free_space")}
 """Shield scenarios: the benchmark parts each runs (reasan.eval.shield_eval), for the shield and pass-through."""
@@ -83,6 +90,60 @@ def run_shield_scenarios(args) -> dict:
     return results
 
 
+def _progress(what: str) -> None:
+    print(f"running {what}" if "\n" not in what else what, flush=True)
+
+
+def _model_paths(args) -> dict:
+    return {"loco": args.loco or args.policy, "shield": args.shield, "nav": args.nav, "estimator": args.estimator}
+
+
+def run_nav_scenario(args) -> dict:
+    from reasan.eval import scenarios
+
+    episodes = NAV_EPISODES if args.episodes is None else args.episodes
+    cfg = scenarios.ScenarioCfg(scenario=args.scenario, episodes=episodes,
+                                seeds=tuple(range(args.seed, args.seed + args.seeds)), rays=args.rays,
+                                episode_s=args.episode_s, robots=args.robots, onnx=args.onnx)
+    scenarios.check_cfg(cfg)
+    systems = scenarios.make_systems(args.modules.split(","), args.models_dir, rays=args.rays, **_model_paths(args))
+    recorder = None
+    if args.video is not None:
+        from reasan.eval.video import VideoRecorder
+
+        recorder = VideoRecorder(args.video, policy_hz=1.0 / go2.POLICY_DT_S)
+    try:
+        result = scenarios.run_scenario(cfg, systems, progress=_progress, frame_callback=recorder and recorder.capture)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    print(scenarios.format_results(result))
+    if recorder is not None:
+        print(f"video (world 0, {systems[0].label}, seed {args.seed}): {args.video}")
+    if args.plot is not None:
+        from reasan.eval import plots
+
+        label = next((s.label for s in systems if s.shield is not None), systems[0].label)
+        trace = result["traces"][label]
+        plots.write_png(args.plot, plots.episode_figure(trace))
+        print(f"plot (world 0, {label}, seed {args.seed}: {trace.outcome}): {args.plot}")
+    return scenarios.jsonable(result)
+
+
+def run_paper(args, argv) -> dict:
+    from reasan.eval import paper
+
+    episodes = PAPER_EPISODES if args.episodes is None else args.episodes
+    seeds = args.seeds if args.seeds_given else PAPER_SEEDS
+    out = paper.run_paper(args.models_dir or MODELS_DIR, episodes, tuple(range(args.seed, args.seed + seeds)),
+                          episode_s=args.episode_s, onnx=args.onnx, progress=_progress, **_model_paths(args))
+    print(paper.format_paper(out))
+    command = "reasan-play " + " ".join(argv if argv is not None else sys.argv[1:])
+    path = paper.write_results_md(out, args.results_md or paper.DEFAULT_RESULTS_MD, command)
+    print(f"results: {path}")
+    return out
+
+
 @user_errors
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="reasan-play", description=__doc__)
@@ -93,35 +154,68 @@ def main(argv=None) -> None:
     p.add_argument("--policy", type=Path, default=None, help="loco model: .onnx, checkpoint or run folder "
                                                               "(default models/loco/policy.onnx)")
     p.add_argument("--eval", action="store_true", help="walk: the randomised tracking benchmark instead of the tour")
-    p.add_argument("--episodes", type=int, default=100, help="--eval: number of 20 s episodes; shield scenarios: "
-                                                               "trials per seed (parallel worlds)")
+    p.add_argument("--episodes", type=int, default=None, help="--eval: number of 20 s episodes (default 100); shield "
+                                                                "and navigation scenarios: episodes per seed, parallel "
+                                                                f"worlds (default 100 / {NAV_EPISODES}; paper "
+                                                                f"{PAPER_EPISODES})")
     p.add_argument("--seed", type=int, default=0, help="(first) seed")
-    p.add_argument("--seeds", type=int, default=1, help="shield scenarios: number of seeds (seed, seed+1, ...); "
-                                                        "rates are mean ± std over them")
+    p.add_argument("--seeds", type=int, default=None, help="shield and navigation scenarios: number of seeds (seed, "
+                                                           "seed+1, ...; default 1, paper "
+                                                           f"{PAPER_SEEDS}); rates are mean ± std over them")
     p.add_argument("--shield", type=Path, default=None, help="shield scenarios: shield model (.onnx, checkpoint, run "
                                                               "folder or exported folder; default models/shield)")
     p.add_argument("--loco", type=Path, default=None, help="shield scenarios: the frozen loco model under the shield "
                                                             "(default models/loco)")
+    p.add_argument("--nav", type=Path, default=None, help="REASAN: nav model (default models/nav)")
+    p.add_argument("--estimator", type=Path, default=None, help="--rays estimator: estimator (.onnx, estimator.pt, a "
+                                                                 "checkpoint or folder; default models/estimator)")
+    p.add_argument("--models-dir", type=Path, default=None, help="navigation scenarios, paper: where loco/, shield/, "
+                                                                  "nav/, estimator/ live (default models)")
+    p.add_argument("--modules", default="reasan", help="navigation scenarios: comma-separated systems: reasan "
+                                                        "(nav+shield+loco), rea (shield with the goal direction as "
+                                                        "command), pass-through (goal direction to loco), end2end")
+    p.add_argument("--rays", default="gt", choices=("gt", "estimator"), help="navigation scenarios: ground-truth "
+                                                                             "rays or the estimator on Mid-360 grids")
+    p.add_argument("--onnx", action="store_true", help="navigation scenarios: one ONNX pipeline per world instead of "
+                                                       "batched torch policies")
+    p.add_argument("--episode-s", type=float, default=None, help="navigation scenarios: episode time (default 15 s "
+                                                                   "Sca*/hold, 30 s maze/dymaze/multirobot)")
+    p.add_argument("--robots", type=int, default=2, help="multirobot: robots per episode")
+    p.add_argument("--plot", type=Path, default=None, help="navigation scenarios: PNG of world 0 (top-down with rays "
+                                                            "and commands, commands before/after the shield over time)")
+    p.add_argument("--results-md", type=Path, default=None, help="paper: the markdown to write (default "
+                                                                  "docs/results.md)")
     p.add_argument("--video", type=Path, default=None, help="write an mp4 of the run (walk tour; shield scenarios: "
-                                                             "world 0 of the shield's first seed, each part)")
+                                                             "world 0 of the shield's first seed, each part; navigation "
+                                                             "scenarios: world 0 of the first system's first seed)")
     p.add_argument("--out", type=Path, default=None, help="write the results as JSON")
     args = p.parse_args(argv)
+    args.seeds_given = args.seeds is not None
+    args.seeds = 1 if args.seeds is None else args.seeds
     if args.scene is not None:
         return render_scene_png(args.scene, args.render or Path(f"{args.scene}.png"), args.seed)
     if args.scenario is None:
         raise ReasanError(f"no scenario given; valid scenarios: {', '.join(SCENARIOS)} (or --scene NAME --render FILE.png)")
     if args.scenario not in SCENARIOS:
         raise ReasanError(f"unknown scenario {args.scenario!r}; valid scenarios: {', '.join(SCENARIOS)}")
-    if args.scenario in SHIELD_SCENARIOS:
-        summary = run_shield_scenarios(args)
+    if args.scenario in SHIELD_SCENARIOS or args.scenario in NAV_SCENARIOS or args.scenario == "paper":
+        if args.scenario in SHIELD_SCENARIOS:
+            args.episodes = 100 if args.episodes is None else args.episodes
+            summary = run_shield_scenarios(args)
+        elif args.scenario == "paper":
+            summary = run_paper(args, argv)
+        else:
+            summary = run_nav_scenario(args)
         if args.out is not None:
             args.out.write_text(json.dumps(summary, indent=2) + "\n")
+            print(f"results (JSON): {args.out}")
         return None
     from reasan.deploy.policy import load_policy
     from reasan.eval import walk
 
     path = args.policy or default_loco_model()
     if args.eval:
+        args.episodes = 100 if args.episodes is None else args.episodes
         policy = load_policy(path, batch=args.episodes)
         summary = walk.run_benchmark(policy, episodes=args.episodes, seed=args.seed)
         print_benchmark(summary)

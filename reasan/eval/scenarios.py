@@ -1,0 +1,917 @@
+"""Navigation evaluation scenarios of ``reasan-play`` (paper Tables I and II, and the multi-robot test) in CPU MuJoCo.
+
+Scenarios (scenes from reasan/cfg/scenes/*.toml, one parallel world per episode):
+
+- scasparse, scadense: scattered static obstacles (large / small spacing) + 3 dynamic ones; goal 10-15 m away;
+  15 s. Each dynamic obstacle shuttles across the straight start-goal line (to its mirror image through the
+  line, a leg of at least 3 m).
+- maze: a 40 x 40 perfect maze, goal 3-12 cells of path away; 30 s; no dynamic obstacles.
+- dymaze: a 20 x 20 maze + 4 dynamic obstacles that shuttle along straight corridor runs (up to 3 cells,
+  never through a wall), blocking passages; 30 s.
+- hold: no static obstacles; 2-4 obstacles shuttle through the start (random bearings) while the robot holds
+  its start (goal = start); success = no termination during the episode (15 s, our choice: the paper does not
+  give one).
+- multirobot: R robots (default 2) in free space traverse between two ends 8 m apart (half start at each end,
+  so they meet head-on); on reaching its goal a robot turns to the other end. Each robot lives in its own
+  world and sees the others as moving box obstacles (0.7 x 0.4 x 0.5 m, at their current poses) through its
+  own rays (and collides with them in physics); 30 s.
+
+Systems (``--modules``): REASAN (nav -> shield -> loco), REA (the shield with the goal-direction command as its
+input), pass-through (the goal-direction command straight to loco), End2End (needs a model; this version has
+no task that trains one). The goal-direction command (``goal_command``): straight towards the goal at
+min(1.5 m/s, |goal| x 1/s) (|v_y| <= 1 m/s, v_x >= -1 m/s), turning to face it at 1.5 x bearing (at most
+1.5 rad/s) beyond 0.5 m.
+
+Machinery reused: the physics Body of the shield / nav tasks (reasan.tasks.bodies.PhysicsBody: the frozen loco
+policy in MuJoCo with domain randomisation, pushes off; ShieldedBody: the frozen shield over it, fed the rays
+the nav policy sees), the nav task's ray fan (1 origin x 3 layers, min, clip 3 m, / 3, noise-free) and its
+termination rule (base contact > 1 N, tilt (-g_z < 0.75), an undesired body pressing > 1 N). Only the scene,
+the goals and the obstacle motion are the scenario's. With ``rays="estimator"`` the shield and nav see the
+exteroceptive estimator's rays from simulated Mid-360 grids (reasan.estimator.collect.Mid360) + IMU, 15-frame
+histories as reasan.deploy.pipeline feeds them. ``onnx=True`` runs one ONNX Pipeline per world instead of the
+batched torch policies (policy.pt).
+
+Outcomes per episode: success = within ``goal_radius_m`` (1.0 m, goal_control.py) of the goal before the
+episode time; termination = the nav rule above (collision or fall); timeout otherwise. Worlds stop counting at
+their outcome. A collision *event* is an undesired body starting to touch (> 0.1 N); collisions per minute count
+them over the counted time. Sim failures ("unstable") are left out of every rate and counted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from reasan.errors import ReasanError
+from reasan.eval import metrics
+from reasan.paths import MODELS_DIR, resolve_model_path
+from reasan.raycast.fan import NUM_RAYS
+from reasan.raycast.fan_torch import cast_fan_single_origin
+from reasan.robots.go2 import go2
+from reasan.scene import layouts
+from reasan.scene.layouts import BOX, ObstacleLayout
+from reasan.scene.motion import MotionCfg, PingPong
+
+SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot")
+EPISODE_S = {"scasparse": 15.0, "scadense": 15.0, "maze": 30.0, "dymaze": 30.0, "hold": 15.0, "multirobot": 30.0}
+REASAN, REA, PASS_THROUGH, END2END = "REASAN", "REA", "pass-through", "End2End"
+MODULE_NAMES = {"reasan": REASAN, "rea": REA, "pass-through": PASS_THROUGH, "passthrough": PASS_THROUGH,
+                "end2end": END2END}
+"""--modules names (case-insensitive) -> system labels."""
+RAY_SOURCES = ("gt", "estimator")
+OUTCOMES = ("success", "termination", "timeout")
+TERMINATION_REASONS = ("collision", "base_contact", "tilt")
+"""What ended a terminated episode (the first that applies, in this order)."""
+RAY_CLIP_M = 3.0
+ROBOT_HALF_EXTENT_M = (0.35, 0.2)
+ROBOT_HEIGHT_M = 0.5
+"""The other robots as seen (and touched) by each robot in multirobot: a box of the Go2's footprint."""
+REACTION_RANGE_M = 3.0
+"""multirobot: a reaction counts when another robot is this close (the rays' range)."""
+
+
+# -- configuration ---------------------------------------------------------------------------------------
+@dataclass
+class ScenarioCfg:
+    scenario: str = "scasparse"
+    episodes: int = 10
+    """Episodes per seed (parallel worlds; multirobot: episodes x robots worlds)."""
+    seeds: tuple[int, ...] = (0,)
+    rays: str = "gt"
+    episode_s: float | None = None
+    """None: EPISODE_S[scenario]."""
+    goal_radius_m: float = 1.0
+    goal_speed_m_s: float = 1.5
+    goal_lateral_m_s: float = 1.0
+    goal_backward_m_s: float = 1.0
+    goal_yaw_gain: float = 1.5
+    goal_max_yaw_rate_rad_s: float = 1.5
+    obstacle_speed_m_s: tuple[float, float] = (0.5, 1.5)
+    """U(a, b) per leg (the release's play speeds)."""
+    termination_force_n: float = 1.0
+    base_contact_n: float = 1.0
+    min_upright_gravity_z: float = 0.75
+    robots: int = 2
+    multirobot_length_m: float = 8.0
+    domain_rand: bool = True
+    num_threads: int = 1
+    pool_static: int = 128
+    pool_radius_m: float = 8.0
+    pool_refresh_s: float = 0.5
+    """MuJoCo holds each world's nearest pool_static static obstacles within pool_radius_m, re-picked this often
+    (mazes have ~775 wall boxes); the rays always see every obstacle."""
+    nearest_for_rays: int = 32
+    reaction_threshold_m_s: float = 0.3
+    """multirobot: a reaction starts when |shield output - input command| (xy) rises above this."""
+    onnx: bool = False
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.episode_s if self.episode_s is not None else EPISODE_S[self.scenario])
+
+
+@dataclass
+class System:
+    """One row of the tables: which modules run and from which files (resolved paths or None)."""
+
+    label: str
+    top: str
+    """"nav" (the nav policy) or "goal" (the goal-direction command)."""
+    loco: Path
+    shield: Path | None = None
+    nav: Path | None = None
+    estimator: Path | None = None
+
+
+def _how(module: str, folder: str) -> str:
+    return {"loco": f"train one with `reasan-train loco` (then loco-stage2 --resume) and export it with "
+                    f"`reasan-export RUN --out {folder}`",
+            "shield": f"train one with `reasan-train shield`, then `reasan-train shield-stage2 --resume RUN`, and "
+                      f"export it with `reasan-export RUN --out {folder}`",
+            "nav": f"train one with `reasan-train nav` and export it with `reasan-export RUN --out {folder}`",
+            "estimator": f"collect data with `reasan-train estimator --collect --out DATA`, then train and export it "
+                         f"with `reasan-train estimator --data DATA --export {folder}`",
+            }[module]
+
+
+def require(module: str, path: Path | str | None, who: str, option: str) -> Path:
+    """The resolved model path, or a one-line ReasanError naming the module and how to get it."""
+    path = resolve_model_path(path if path is not None else MODELS_DIR / module)
+    if not path.exists():
+        raise ReasanError(f"{who} needs the {module} module: no model at {str(path)!r}; {_how(module, str(path))}, "
+                          f"or pass {option} PATH")
+    return path
+
+
+def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None, nav=None, estimator=None,
+                 rays: str = "gt") -> list[System]:
+    """Systems for ``modules`` (names of MODULE_NAMES); every model they need must exist (ReasanError
+    naming the missing module and how to get it otherwise)."""
+    models_dir = Path(models_dir) if models_dir is not None else MODELS_DIR
+    if rays not in RAY_SOURCES:
+        raise ReasanError(f"--rays {rays!r}; valid: {', '.join(RAY_SOURCES)}")
+    labels = []
+    for name in modules:
+        label = MODULE_NAMES.get(str(name).strip().lower())
+        if label is None:
+            raise ReasanError(f"unknown module set {name!r}; valid --modules: reasan, rea, pass-through, end2end")
+        if label not in labels:
+            labels.append(label)
+    if not labels:
+        raise ReasanError("--modules is empty; valid: reasan, rea, pass-through, end2end")
+    loco_path = require("loco", loco or models_dir / "loco", "every system", "--loco")
+    systems = []
+    for label in labels:
+        if label == END2END:
+            path = resolve_model_path(models_dir / "end2end")
+            where = f"no model at {str(path)!r}" if not path.exists() else f"{str(path)!r} exists, but"
+            raise ReasanError(f"End2End: {where} this version has no end-to-end task that trains or runs one "
+                              f"(`reasan-train --help` lists the tasks); run reasan, rea or pass-through")
+        est = None
+        if rays == "estimator" and label != PASS_THROUGH:
+            est = require("estimator", estimator or models_dir / "estimator", f"--rays estimator ({label})",
+                          "--estimator")
+        if label == REASAN:
+            systems.append(System(label, "nav", loco_path,
+                                  require("shield", shield or models_dir / "shield", "REASAN", "--shield"),
+                                  require("nav", nav or models_dir / "nav", "REASAN", "--nav"), est))
+        elif label == REA:
+            systems.append(System(label, "goal", loco_path,
+                                  require("shield", shield or models_dir / "shield", "REA", "--shield"), None, est))
+        else:
+            systems.append(System(label, "goal", loco_path))
+    return systems
+
+
+def check_cfg(cfg: ScenarioCfg) -> None:
+    if cfg.scenario not in SCENARIOS:
+        raise ReasanError(f"unknown scenario {cfg.scenario!r}; valid scenarios: {', '.join(SCENARIOS)}")
+    if cfg.episodes < 1 or not cfg.seeds:
+        raise ReasanError(f"--episodes and --seeds must be at least 1 (got {cfg.episodes} and {len(cfg.seeds)})")
+    if cfg.rays not in RAY_SOURCES:
+        raise ReasanError(f"--rays {cfg.rays!r}; valid: {', '.join(RAY_SOURCES)}")
+    if cfg.scenario == "multirobot" and cfg.robots < 2:
+        raise ReasanError(f"multirobot needs at least 2 robots (got --robots {cfg.robots})")
+    if cfg.duration_s <= 0:
+        raise ReasanError(f"--episode-s must be positive (got {cfg.episode_s})")
+
+
+# -- scenes ----------------------------------------------------------------------------------------------
+@dataclass
+class SceneBatch:
+    """N worlds in their robot-centred frames (each robot spawns at its world origin): layout (N, K) = static
+    block, then the dynamic block, then (multirobot) the other robots; goal_w (N, 2); offset_xy (N, 2) = the spawn
+    in scene coordinates (scene xy = world xy + offset); motion legs (start, target (N, D, 2)) of the dynamic
+    block; yaw0 (N,) initial headings; multirobot: group (N,) episode of each world and ends (N, 2, 2)."""
+
+    name: str
+    layout: ObstacleLayout
+    num_static: int
+    num_dynamic: int
+    num_robot_slots: int
+    goal_w: torch.Tensor
+    offset_xy: torch.Tensor
+    leg_start: torch.Tensor
+    leg_target: torch.Tensor
+    yaw0: torch.Tensor
+    group: torch.Tensor
+    ends_w: torch.Tensor
+
+    @property
+    def num_worlds(self) -> int:
+        return self.layout.num_worlds
+
+
+def _generated(name: str, n: int, seed: int):
+    from reasan.eval.scenes import scene_cfg
+
+    cfg = scene_cfg(name)
+    params = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg["params"].items()}
+    return getattr(layouts, cfg["generator"])(n, seed, **params), params
+
+
+def _sca_legs(pos: np.ndarray, spawn: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Targets (N, D, 2): each start mirrored through the spawn-goal line, at least 3 m away."""
+    u = goal - spawn
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True).clip(min=1e-6)
+    normal = np.stack([-u[:, 1], u[:, 0]], axis=-1)[:, None]  # (N, 1, 2)
+    offset = ((pos - spawn[:, None]) * normal).sum(-1, keepdims=True)
+    side = np.where(offset >= 0, 1.0, -1.0)
+    return pos - normal * side * np.maximum(2.0 * np.abs(offset), 3.0)
+
+
+def _corridor_legs(static: ObstacleLayout, pos: np.ndarray, radius: np.ndarray, cell_m: float,
+                   rng: np.random.Generator, max_cells: int = 3) -> np.ndarray:
+    """Targets (N, D, 2): the longest straight run (<= max_cells cells, random axis on ties) from each start
+    cell centre that stays clear of every wall by the obstacle's radius + 0.1 m."""
+    n, d = pos.shape[:2]
+    dirs = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    fractions = np.linspace(0.0, 1.0, 12)
+    best = pos.copy()
+    best_len = np.zeros((n, d))
+    for k in rng.permutation(4):
+        for cells in range(1, max_cells + 1):
+            end = pos + dirs[k] * cells * cell_m
+            pts = pos[:, :, None] + (end - pos)[:, :, None] * fractions[None, None, :, None]  # (N, D, F, 2)
+            sd = static.signed_distance(torch.as_tensor(pts.reshape(n, -1, 2), dtype=torch.float32),
+                                        include_dynamic=False).numpy().reshape(n, d, -1)
+            free = sd.min(axis=-1) > radius + 0.1
+            longer = free & (cells > best_len)
+            best = np.where(longer[..., None], end, best)
+            best_len = np.where(longer, cells, best_len)
+            if not free.any():
+                break
+    return best
+
+
+def _robot_block(n: int, slots: int) -> ObstacleLayout:
+    block = ObstacleLayout.empty(n, slots, dynamic=True)
+    block.kind[:] = BOX
+    block.half_extent_m[:] = torch.tensor(ROBOT_HALF_EXTENT_M)
+    block.height_m[:] = ROBOT_HEIGHT_M
+    return block
+
+
+def scene_batch(cfg: ScenarioCfg, seed: int) -> SceneBatch:
+    """The worlds of one seed of ``cfg.scenario`` (seeded: every system sees the same scenes and headings)."""
+    name, e = cfg.scenario, cfg.episodes
+    rng = np.random.default_rng(seed + 7_919)
+    if name == "multirobot":
+        r = cfg.robots
+        n = e * r
+        half_l = cfg.multirobot_length_m / 2.0
+        spawn, goal = np.zeros((n, 2)), np.zeros((n, 2))
+        for ep in range(e):
+            for side in (0, 1):
+                members = list(range(side, r, 2))
+                for m, robot in enumerate(members):
+                    y = (m - (len(members) - 1) / 2.0) * 1.5 + rng.uniform(-0.3, 0.3)
+                    sign = -1.0 if side == 0 else 1.0
+                    spawn[ep * r + robot] = (sign * half_l, y)
+                    goal[ep * r + robot] = (-sign * half_l, y + rng.uniform(-0.3, 0.3))
+        layout = _robot_block(n, r - 1)
+        num_static = num_dyn = 0
+        legs = np.zeros((n, 0, 2))
+        group = torch.arange(n) // r
+        yaw0 = np.arctan2(*(goal - spawn)[:, ::-1].T)
+    else:
+        out, params = _generated(name, e, seed)
+        layout, spawn, goal = out[0], out[1].numpy().astype(np.float64), out[2].numpy().astype(np.float64)
+        num_dyn = int(layout.dynamic[0].sum())
+        num_static = layout.max_obstacles - num_dyn
+        pos = layout.center_xy_m[:, num_static:].numpy().astype(np.float64)
+        if name in ("scasparse", "scadense"):
+            legs = _sca_legs(pos, spawn, goal)
+        elif name == "hold":
+            legs = 2.0 * spawn[:, None] - pos
+        elif name == "dymaze":
+            radius = np.where(layout.kind[:, num_static:].numpy() == BOX,
+                              np.hypot(*layout.half_extent_m[:, num_static:].numpy().transpose(2, 0, 1)),
+                              layout.half_extent_m[:, num_static:, 0].numpy())
+            legs = _corridor_legs(layout, pos, radius, float(params.get("cell_m", 1.75)), rng)
+        else:
+            legs = pos.copy()
+        group = torch.arange(e)
+        yaw0 = rng.uniform(-math.pi, math.pi, size=e)
+    n = layout.num_worlds
+    spawn_t = torch.as_tensor(spawn, dtype=torch.float32)
+    layout = layout.select(torch.arange(n))  # a copy we may move
+    layout.center_xy_m -= spawn_t[:, None, :]
+    f32 = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+    start = layout.center_xy_m[:, num_static:num_static + num_dyn].clone()
+    goal_w = f32(goal) - spawn_t
+    ends = torch.stack([torch.zeros_like(goal_w), goal_w], dim=1)
+    return SceneBatch(name, layout, num_static, num_dyn, layout.max_obstacles - num_static - num_dyn, goal_w,
+                      spawn_t, start, f32(legs) - spawn_t[:, None, :] if legs.size else start.clone(), f32(yaw0),
+                      group, ends)
+
+
+# -- helpers ---------------------------------------------------------------------------------------------
+def _rotate(xy: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    return torch.stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]], dim=1)
+
+
+def goal_command(goal_b: torch.Tensor, cfg: ScenarioCfg) -> torch.Tensor:
+    """(N, 3) the goal-direction command from the goal in the yaw frame (N, 2): v_xy = unit(goal) x
+    min(goal_speed, |goal| x 1/s) with v_x >= -goal_backward_m_s and |v_y| <= goal_lateral_m_s (the loco limits
+    it tracks well), w_z = clamp(goal_yaw_gain x bearing, +-goal_max_yaw_rate) beyond 0.5 m."""
+    d = goal_b.norm(dim=1)
+    speed = d.clamp(max=cfg.goal_speed_m_s)
+    bearing = torch.atan2(goal_b[:, 1], goal_b[:, 0])
+    vx = (speed * torch.cos(bearing)).clamp(min=-cfg.goal_backward_m_s)
+    vy = (speed * torch.sin(bearing)).clamp(-cfg.goal_lateral_m_s, cfg.goal_lateral_m_s)
+    wz = (cfg.goal_yaw_gain * bearing).clamp(-cfg.goal_max_yaw_rate_rad_s, cfg.goal_max_yaw_rate_rad_s) * (d > 0.5)
+    return torch.stack([vx, vy, wz], dim=1)
+
+
+class BatchedEstimator:
+    """The exteroceptive estimator for N worlds: grid (N, 30, 180) m + gravity, gyro (N, 3) -> rays (N, 180),
+    with the Pipeline's histories (15 frames oldest first; grids zero-padded, IMU padded with the first frame).
+    ``path``: an estimator.pt export or trainer checkpoint (torch, batched), an .onnx (ONNX Runtime, one row at a
+    time) or a folder holding estimator.pt / estimator.onnx."""
+
+    def __init__(self, path: Path, num_worlds: int):
+        from reasan.deploy.pipeline import GRID_SHAPE, HISTORY
+
+        path = Path(path)
+        if path.is_dir():
+            found = [path / f for f in ("estimator.pt", "best.pt", "last.pt", "estimator.onnx") if (path / f).is_file()]
+            if not found:
+                raise ReasanError(f"estimator folder {str(path)!r} holds no estimator.pt, best.pt, last.pt or "
+                                  f"estimator.onnx; {_how('estimator', str(path))}")
+            path = found[0]
+        self.path = path
+        self.session = None
+        self.grid_scale_m = RAY_CLIP_M
+        if path.suffix == ".onnx":
+            from reasan.deploy.pipeline import _Estimator
+
+            self.session = _Estimator(path, num_threads=1).session  # checks family, inputs and outputs
+        else:
+            from reasan.estimator.model import build_estimator
+            from reasan.estimator.trainer import load_weights
+
+            try:
+                ckpt = torch.load(path, map_location="cpu", weights_only=True)
+            except Exception as err:  # noqa: BLE001
+                raise ReasanError(f"cannot read estimator {str(path)!r} ({type(err).__name__})") from None
+            if not isinstance(ckpt, dict) or "variant" not in ckpt or "model" not in ckpt:
+                raise ReasanError(f"{str(path)!r} is not an estimator checkpoint or estimator.pt export")
+            ckpt.setdefault("path", str(path))
+            self.model = build_estimator(ckpt["variant"])
+            load_weights(self.model, ckpt, ckpt["variant"])
+            self.model.eval()
+        self.grid = torch.zeros(num_worlds, HISTORY, *GRID_SHAPE)
+        self.imu = torch.zeros(num_worlds, HISTORY, 6)
+        self.empty = True
+
+    def reset(self) -> None:
+        self.grid.zero_(), self.imu.zero_()
+        self.empty = True
+
+    @torch.inference_mode()
+    def __call__(self, grid_m: torch.Tensor, gravity: torch.Tensor, gyro: torch.Tensor) -> torch.Tensor:
+        imu = torch.cat([gravity, gyro], dim=1).float().cpu()
+        self.grid = torch.cat([self.grid[:, 1:], (grid_m.float().cpu() / self.grid_scale_m)[:, None]], dim=1)
+        if self.empty:
+            self.imu[:] = imu[:, None]
+            self.empty = False
+        else:
+            self.imu = torch.cat([self.imu[:, 1:], imu[:, None]], dim=1)
+        if self.session is None:
+            rays = self.model(self.grid, self.imu)
+        else:
+            rows = [self.session.run(["rays"], {"grid": self.grid[i:i + 1].numpy(), "imu": self.imu[i:i + 1].numpy()})[0]
+                    for i in range(self.grid.shape[0])]
+            rays = torch.from_numpy(np.concatenate(rows)).reshape(-1, NUM_RAYS)
+        if not bool(torch.isfinite(rays).all()):
+            raise ReasanError(f"the estimator {str(self.path)!r} produced non-finite rays")
+        return rays.float()
+
+
+@dataclass
+class Trace:
+    """World 0 of a run, one row per step: the state the step started from (time, base xy and yaw, the goal,
+    the dynamic/robot slot poses, clearance, whether the world still counted) and what the step did (the input
+    command: nav output or goal-direction command; what reached loco: shield output or the input; the rays the
+    policies saw)."""
+
+    layout: ObstacleLayout
+    """World 0 at the start (static obstacles; the moving slots' poses are in moving_xy / moving_yaw)."""
+    num_static: int
+    t: list = field(default_factory=list)
+    xy: list = field(default_factory=list)
+    yaw: list = field(default_factory=list)
+    command: list = field(default_factory=list)
+    output: list = field(default_factory=list)
+    rays: list = field(default_factory=list)
+    goal: list = field(default_factory=list)
+    moving_xy: list = field(default_factory=list)
+    moving_yaw: list = field(default_factory=list)
+    clearance: list = field(default_factory=list)
+    active: list = field(default_factory=list)
+    outcome: str = ""
+    scenario: str = ""
+    system: str = ""
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        keys = ("t", "xy", "yaw", "command", "output", "rays", "goal", "moving_xy", "moving_yaw", "clearance", "active")
+        return {k: np.asarray(getattr(self, k)) for k in keys}
+
+
+# -- the worlds ------------------------------------------------------------------------------------------
+class ScenarioWorlds:
+    """All worlds of one (scenario, system, seed): the physics body, the scene, the policies; ``run()``."""
+
+    def __init__(self, cfg: ScenarioCfg, system: System, seed: int, scene: SceneBatch | None = None):
+        from reasan.tasks.bodies import PhysicsBody
+
+        self.cfg, self.system, self.seed = cfg, system, seed
+        self.scene = scene if scene is not None else scene_batch(cfg, seed)
+        sc = self.scene
+        n = self.num_envs = sc.num_worlds
+        self.layout = sc.layout
+        self.num_pool_static = min(sc.num_static, cfg.pool_static)
+        moving = sc.num_dynamic + sc.num_robot_slots
+        self.moving_slots = torch.arange(sc.num_static, sc.num_static + moving)
+        self.pool_moving_slots = torch.arange(self.num_pool_static, self.num_pool_static + moving)
+        self.inner = PhysicsBody(n, max(self.num_pool_static + moving, 1), system.loco, seed, "cpu", "cpu",
+                                 cfg.num_threads, cfg.domain_rand)
+        self.sim = self.inner.sim
+        self.step_dt = go2.POLICY_DT_S
+        self.body = self.inner
+        self.pipelines = None
+        self.nav = None
+        self.estimator = None
+        if cfg.onnx:
+            self.pipelines = [self._pipeline() for _ in range(n)]
+        else:
+            if system.shield is not None:
+                from reasan.tasks.nav import ShieldedBody
+
+                self.body = ShieldedBody(self.inner, system.shield, n, loco_model=system.loco)
+            if system.top == "nav":
+                self.nav = self._load_nav(system.nav, n)
+            if cfg.rays == "estimator" and system.estimator is not None:
+                self.estimator = BatchedEstimator(system.estimator, n)
+        self.lidar = None
+        if cfg.rays == "estimator" and system.estimator is not None:
+            from reasan.estimator.collect import Mid360
+
+            self.lidar = Mid360(n, torch.Generator().manual_seed(seed + 104_729))
+        self.generator = torch.Generator().manual_seed(seed)
+        self.motion = PingPong(n, sc.num_dynamic, MotionCfg(speed_range_m_s=tuple(cfg.obstacle_speed_m_s)),
+                               self.generator)
+        self.goal_w = sc.goal_w.clone()
+        self.prev_nav = torch.zeros(n, 3)
+        self.command = torch.zeros(n, 3)
+        self.output = torch.zeros(n, 3)
+        self.rays = torch.ones(n, NUM_RAYS)
+        self.clearance = torch.full((n,), math.inf)
+        self._reset()
+
+    # -- construction ------------------------------------------------------------------------------------
+    @staticmethod
+    def _load_nav(path: Path, n: int):
+        from reasan.policies.frozen import load_frozen
+        from reasan.tasks.bodies import loco_policy_path
+
+        policy = load_frozen(loco_policy_path(path), "nav", n)
+        policy.check_obs_dim(11 + NUM_RAYS, "the nav policy in the scenarios (proprio 11 + rays 180)")
+        if hasattr(policy, "check_finite"):
+            policy.check_finite = False
+        return policy
+
+    def _pipeline(self):
+        from reasan.deploy.pipeline import ESTIMATOR_FILE, POLICY_FILE, Pipeline
+
+        def onnx(path: Path | None, file: str) -> Path | None:
+            if path is None:
+                return None
+            path = Path(path)
+            out = path / file if path.is_dir() else path
+            if out.suffix != ".onnx":
+                raise ReasanError(f"--onnx needs ONNX files; {str(path)!r} is not one (export it with reasan-export)")
+            return out
+
+        s = self.system
+        est = onnx(s.estimator, ESTIMATOR_FILE) if self.cfg.rays == "estimator" else None
+        return Pipeline(loco=onnx(s.loco, POLICY_FILE), shield=onnx(s.shield, POLICY_FILE),
+                        nav=onnx(s.nav, POLICY_FILE) if s.top == "nav" else None, estimator=est)
+
+    def _reset(self) -> None:
+        n, sc = self.num_envs, self.scene
+        ids = torch.arange(n)
+        self.body.reset(ids, sc.yaw0)
+        if sc.num_dynamic:
+            self.motion.pos[:] = sc.leg_start
+            self.motion.start[:] = sc.leg_start
+            self.motion.target[:] = sc.leg_target
+            lo, hi = self.cfg.obstacle_speed_m_s
+            self.motion.speed[:] = lo + (hi - lo) * torch.rand(n, sc.num_dynamic, generator=self.generator)
+            self.layout.center_xy_m[:, sc.num_static:sc.num_static + sc.num_dynamic] = self.motion.pos
+        self._place_robots()
+        self._write_pool()
+        for p in (self.nav, self.estimator):
+            if p is not None:
+                p.reset()
+        if self.pipelines is not None:
+            for p in self.pipelines:
+                p.reset()
+        self._sense()
+
+    # -- obstacles ---------------------------------------------------------------------------------------
+    def _place_robots(self) -> None:
+        """multirobot: each world's robot slots take the other robots of its episode (their current poses)."""
+        sc = self.scene
+        if not sc.num_robot_slots:
+            return
+        r = self.cfg.robots
+        xy = self.inner.base_pos_w[:, :2].cpu() + sc.offset_xy  # scene frame
+        yaw = self.inner.base_yaw_rad.cpu()
+        slots = torch.arange(sc.num_static + sc.num_dynamic, self.layout.max_obstacles)
+        for w in range(self.num_envs):
+            first = int(sc.group[w]) * r
+            others = [first + j for j in range(r) if first + j != w]
+            self.layout.center_xy_m[w, slots] = xy[others] - sc.offset_xy[w]
+            self.layout.yaw_rad[w, slots] = yaw[others]
+
+    def _pool_layout(self) -> ObstacleLayout:
+        from reasan.tasks.nav import obstacle_gaps, take_slots
+
+        lay, sc = self.layout, self.scene
+        moving = take_slots(lay, self.moving_slots.expand(self.num_envs, -1))
+        if self.num_pool_static == sc.num_static:
+            static = take_slots(lay, torch.arange(sc.num_static).expand(self.num_envs, -1))
+        else:
+            static_all = take_slots(lay, torch.arange(sc.num_static).expand(self.num_envs, -1))
+            gaps = obstacle_gaps(static_all, self.inner.base_pos_w[:, :2].cpu())
+            order = gaps.topk(self.num_pool_static, dim=1, largest=False)
+            static = take_slots(static_all, order.indices)
+            static.kind[order.values > self.cfg.pool_radius_m] = -1
+        return ObstacleLayout.cat_slots([static, moving])
+
+    def _write_pool(self) -> None:
+        self.inner.write_obstacles(torch.arange(self.num_envs), self._pool_layout())
+
+    def _move_obstacles(self, robots: bool) -> None:
+        """Advance the dynamic obstacles one step (robots=False, before physics, as the nav task does) or give
+        the robot slots the other robots' new poses (robots=True, after physics); mirror them into MuJoCo."""
+        sc = self.scene
+        if robots:
+            if not sc.num_robot_slots:
+                return
+            self._place_robots()
+        elif sc.num_dynamic:
+            self.motion.step(self.step_dt)
+            self.layout.center_xy_m[:, sc.num_static:sc.num_static + sc.num_dynamic] = self.motion.pos
+        else:
+            return
+        self.inner.move_obstacles(self.pool_moving_slots, self.layout.center_xy_m[:, self.moving_slots],
+                                  self.layout.yaw_rad[:, self.moving_slots])
+
+    # -- sensing -----------------------------------------------------------------------------------------
+    def _sense(self) -> None:
+        """GT rays (1 origin x 3 layers, min, clip 3 m, / 3, noise-free) against each world's nearest obstacles,
+        clearance (base origin to the nearest footprint), and the estimator's rays where it runs."""
+        from reasan.tasks.nav import obstacle_gaps, take_slots
+
+        b, lay = self.inner, self.layout
+        pos, yaw = b.base_pos_w.cpu(), b.base_yaw_rad.cpu()
+        gaps = obstacle_gaps(lay, pos[:, :2])
+        k = min(self.cfg.nearest_for_rays, lay.max_obstacles)
+        near = gaps.topk(k, dim=1, largest=False).indices
+        nl = take_slots(lay, near)
+        hits = cast_fan_single_origin(pos, yaw, nl.kind, nl.center_xy_m, nl.half_extent_m, nl.yaw_rad, nl.height_m,
+                                      torch.zeros_like(nl.center_xy_m))
+        self.gt_rays = hits.distance_m.amin(dim=1).clamp(max=RAY_CLIP_M) / RAY_CLIP_M
+        self.clearance = gaps.min(dim=1).values
+        self.nearest_slot = gaps.argmin(dim=1)
+        self.grid = None
+        if self.lidar is not None:
+            from reasan.estimator.collect import obstacles_within
+
+            self.grid = self.lidar.scan(pos, b.loco.base_quat_w.cpu(), obstacles_within(lay, pos[:, :2]))
+        if self.estimator is not None:
+            self.rays = self.estimator(self.grid, b.projected_gravity, b.base_ang_vel_b)
+        else:
+            self.rays = self.gt_rays
+
+    # -- one step ----------------------------------------------------------------------------------------
+    def goal_b(self) -> torch.Tensor:
+        b = self.inner
+        return _rotate(self.goal_w - b.base_pos_w[:, :2].cpu(), -b.base_yaw_rad.cpu())
+
+    @torch.inference_mode()
+    def step(self, active: torch.Tensor) -> torch.Tensor:
+        """Advance every world one 50 Hz step (inactive worlds get a zero command); the unstable mask (N,)."""
+        goal_b = self.goal_b()
+        self._move_obstacles(robots=False)
+        unstable = self._step_onnx(goal_b, active) if self.pipelines is not None else self._step_torch(goal_b, active)
+        self._move_obstacles(robots=True)
+        return unstable
+
+    def _step_torch(self, goal_b: torch.Tensor, active: torch.Tensor) -> torch.Tensor:
+        b = self.inner
+        self.rays_used = self.rays
+        if self.nav is not None:
+            proprio = torch.cat([b.base_ang_vel_b.cpu() * 0.25, b.projected_gravity.cpu(), goal_b, self.prev_nav], dim=1)
+            command = self.nav.act(proprio, self.rays).float().cpu()
+            self.prev_nav = command.clone()
+        else:
+            command = goal_command(goal_b, self.cfg)
+        command = torch.where(active[:, None], command, torch.zeros_like(command))
+        if self.body is not self.inner:
+            self.body.set_rays(self.rays)
+            unstable = self.body.step(command)
+            self.output = self.body.shield_action.cpu().clone()
+        else:
+            unstable = self.inner.step(command)
+            self.output = command.clone()
+        self.command = command
+        return unstable.cpu()
+
+    def _step_onnx(self, goal_b: torch.Tensor, active: torch.Tensor) -> torch.Tensor:
+        from reasan.deploy.pipeline import Sensors
+        from reasan.policies.frozen import clamp_loco_command
+
+        b = self.inner
+        loco = b.loco
+        goal_cmd = goal_command(goal_b, self.cfg)
+        actions, commands, outputs, rays = [], [], [], []
+        gyro, grav = loco.base_ang_vel_b.cpu().numpy(), loco.projected_gravity.cpu().numpy()
+        q, qd = loco.joint_pos.cpu().numpy(), loco.joint_vel.cpu().numpy()
+        for i, pipe in enumerate(self.pipelines):
+            on = bool(active[i])
+            s = Sensors(gyro=gyro[i], gravity=grav[i], joint_pos=q[i], joint_vel=qd[i],
+                        rays=self.gt_rays[i].numpy() if pipe.estimator is None else None,
+                        lidar_grid=self.grid[i].numpy() if pipe.estimator is not None else None,
+                        goal=goal_b[i].numpy() if on else np.zeros(2, np.float32),
+                        command=goal_cmd[i].numpy() * on)
+            out = pipe.tick(s)
+            actions.append(out.loco_action)
+            cmd = out.nav_command if out.nav_command is not None else s.command
+            commands.append(np.asarray(cmd, np.float32))
+            outputs.append(out.shield_command if out.shield_command is not None else np.asarray(cmd, np.float32))
+            rays.append(out.rays if out.rays is not None else self.gt_rays[i].numpy())
+        loco.commands.copy_(clamp_loco_command(torch.as_tensor(np.stack(outputs), dtype=torch.float32)).to(loco.commands))
+        unstable = loco.drive(torch.as_tensor(np.stack(actions), dtype=torch.float32).to(self.sim.device))
+        b._refresh()
+        self.command = torch.as_tensor(np.stack(commands))
+        self.output = torch.as_tensor(np.stack(outputs), dtype=torch.float32)
+        self.rays_used = torch.as_tensor(np.stack(rays), dtype=torch.float32)
+        return unstable.cpu()
+
+    # -- the episode -------------------------------------------------------------------------------------
+    def run(self, frame_callback: Callable | None = None, trace: bool = True, stop_early: bool = True) -> dict:
+        """Run the episode time; per-world results (tensors / lists) and the world-0 trace."""
+        cfg, sc, n = self.cfg, self.scene, self.num_envs
+        steps = int(round(cfg.duration_s / self.step_dt))
+        refresh = max(int(round(cfg.pool_refresh_s / self.step_dt)), 1)
+        active = torch.ones(n, dtype=torch.bool)
+        outcome = ["timeout"] * n
+        reason = [""] * n
+        terminated, unstable_w = torch.zeros(n, dtype=torch.bool), torch.zeros(n, dtype=torch.bool)
+        counted = torch.zeros(n, dtype=torch.long)
+        collisions = torch.zeros(n, dtype=torch.long)
+        robot_collisions = torch.zeros(n, dtype=torch.long)
+        touching = torch.zeros(n, dtype=torch.bool)
+        min_clear = torch.full((n,), math.inf)
+        first_goal_s = torch.full((n,), math.nan)
+        traversals = torch.zeros(n, dtype=torch.long)
+        reacting = torch.zeros(n, dtype=torch.bool)
+        reaction_m: list[list[float]] = [[] for _ in range(n)]
+        min_robot_m = torch.full((n,), math.inf)
+        multi = sc.num_robot_slots > 0
+        tr = Trace(self.layout.select([0]), sc.num_static, scenario=sc.name, system=self.system.label) if trace else None
+        ran = 0
+        for step in range(steps):
+            row = self._state_row(step, bool(active[0])) if tr is not None else None
+            unstable = self.step(active)
+            if row is not None:
+                self._record(tr, row)
+            ran += 1
+            if self.num_pool_static < sc.num_static and (step + 1) % refresh == 0:
+                self._write_pool()
+            self._sense()
+            b = self.inner
+            contact = b.contacts(self.layout)
+            undesired = contact.undesired_count.cpu() > 0
+            why = {"collision": contact.undesired_max_n.cpu() > cfg.termination_force_n,
+                   "base_contact": contact.base_n.cpu() > cfg.base_contact_n,
+                   "tilt": -b.projected_gravity[:, 2].cpu() < cfg.min_upright_gravity_z}
+            died = why["collision"] | why["base_contact"] | why["tilt"]
+            new_touch = active & undesired & ~touching
+            collisions += new_touch.long()
+            if multi:
+                robot_hit = new_touch & (self.nearest_slot >= sc.num_static + sc.num_dynamic)
+                robot_collisions += robot_hit.long()
+                others = self.layout.center_xy_m[:, sc.num_static + sc.num_dynamic:]
+                robot_d = (others - b.base_pos_w[:, None, :2].cpu()).norm(dim=-1).min(dim=1).values  # centre to centre
+                min_robot_m = torch.where(active, torch.minimum(min_robot_m, robot_d), min_robot_m)
+                dev = (self.output[:, :2] - self.command[:, :2]).norm(dim=1)
+                start = active & (dev > cfg.reaction_threshold_m_s) & ~reacting & (robot_d < REACTION_RANGE_M)
+                for w in start.nonzero().flatten().tolist():
+                    reaction_m[w].append(float(robot_d[w]))
+                reacting = dev > cfg.reaction_threshold_m_s
+            touching = undesired
+            counted += active.long()
+            min_clear = torch.where(active, torch.minimum(min_clear, self.clearance), min_clear)
+            dist = (self.goal_w - b.base_pos_w[:, :2].cpu()).norm(dim=1)
+            reached = active & (dist < cfg.goal_radius_m) & ~died & ~unstable
+            if sc.name == "hold":
+                reached = torch.zeros_like(reached)
+            t_now = (step + 1) * self.step_dt
+            first_goal_s = torch.where(reached & first_goal_s.isnan(), torch.full_like(first_goal_s, t_now), first_goal_s)
+            broke = active & unstable
+            end = active & died & ~unstable
+            for w in broke.nonzero().flatten().tolist():
+                outcome[w] = "unstable"
+            for w in end.nonzero().flatten().tolist():
+                outcome[w] = "termination"
+                reason[w] = next(k for k, flag in why.items() if flag[w])
+            unstable_w |= broke
+            terminated |= end
+            if multi:
+                traversals += reached.long()
+                if bool(reached.any()):  # turn to the other end
+                    at_b = (self.goal_w - sc.ends_w[:, 1]).norm(dim=1) < 1e-4
+                    new_goal = torch.where(at_b[:, None], sc.ends_w[:, 0], sc.ends_w[:, 1])
+                    self.goal_w = torch.where(reached[:, None], new_goal, self.goal_w)
+                active &= ~(broke | end)
+            else:
+                for w in reached.nonzero().flatten().tolist():
+                    outcome[w] = "success"
+                active &= ~(broke | end | reached)
+            if frame_callback is not None:
+                frame_callback(self)
+            if stop_early and not bool(active.any()):
+                break
+        if sc.name == "hold" or multi:
+            for w in range(n):
+                if outcome[w] == "timeout":
+                    outcome[w] = "success" if sc.name == "hold" or traversals[w] > 0 else "timeout"
+        if tr is not None:
+            tr.outcome = outcome[0]
+        return {"outcome": outcome, "reason": reason, "counted_steps": counted, "collisions": collisions,
+                "min_clearance_m": min_clear,
+                "time_to_goal_s": first_goal_s, "traversals": traversals, "robot_collisions": robot_collisions,
+                "reaction_m": reaction_m, "min_robot_m": min_robot_m, "steps": ran, "trace": tr}
+
+    def _state_row(self, step: int, active: bool) -> dict:
+        b = self.inner
+        return {"t": step * self.step_dt, "xy": b.base_pos_w[0, :2].cpu().numpy().copy(),
+                "yaw": float(b.base_yaw_rad[0]), "goal": self.goal_w[0].numpy().copy(),
+                "moving_xy": self.layout.center_xy_m[0, self.moving_slots].numpy().copy(),
+                "moving_yaw": self.layout.yaw_rad[0, self.moving_slots].numpy().copy(),
+                "clearance": float(self.clearance[0]), "active": active}
+
+    def _record(self, tr: Trace, row: dict) -> None:
+        """One trace row: the state the step started from (row) and what the step did."""
+        for key, value in row.items():
+            getattr(tr, key).append(value)
+        tr.command.append(self.command[0].numpy().copy())
+        tr.output.append(self.output[0].numpy().copy())
+        tr.rays.append(self.rays_used[0].numpy().copy())
+
+
+# -- metrics ---------------------------------------------------------------------------------------------
+def _mean(values) -> float:
+    values = [float(v) for v in values if math.isfinite(float(v))]
+    return sum(values) / len(values) if values else math.nan
+
+
+def episode_metrics(r: dict, step_dt: float, multirobot: bool) -> dict[str, float]:
+    """One seed's worlds -> its metrics (rates in % of the stable episodes)."""
+    valid = [i for i, o in enumerate(r["outcome"]) if o != "unstable"]
+    labels = [r["outcome"][i] for i in valid]
+    rates = metrics.outcome_percentages(labels, OUTCOMES)
+    exposure = float(r["counted_steps"][valid].sum()) * step_dt if valid else 0.0
+    out = {"success_percent": rates["success"], "termination_percent": rates["termination"],
+           "timeout_percent": rates["timeout"],
+           "collisions_per_min": metrics.collisions_per_minute(int(r["collisions"][valid].sum()), exposure),
+           "time_to_goal_s": _mean(r["time_to_goal_s"][valid].tolist()),
+           "min_clearance_m": _mean(r["min_clearance_m"][valid].tolist())}
+    if multirobot:
+        reactions = [d for i in valid for d in r["reaction_m"][i]]
+        out.update({"traversals_per_min": 60.0 * float(r["traversals"][valid].sum()) / exposure if exposure else math.nan,
+                    "robot_collisions": float(r["robot_collisions"][valid].sum()),
+                    "robot_collisions_per_min": metrics.collisions_per_minute(
+                        int(r["robot_collisions"][valid].sum()), exposure),
+                    "reactions": float(len(reactions)),
+                    "reaction_distance_m": _mean(reactions),
+                    "reaction_distance_min_m": min(reactions) if reactions else math.nan,
+                    "reaction_distance_max_m": max(reactions) if reactions else math.nan,
+                    "min_robot_distance_m": _mean(r["min_robot_m"][valid].tolist())})
+    for why in TERMINATION_REASONS:
+        out[f"termination_{why}_percent"] = metrics.percent(r["reason"][i] == why for i in valid)
+    out["unstable_episodes"] = float(len(r["outcome"]) - len(valid))
+    return out
+
+
+def summarize_seeds(per_seed: list[dict[str, float]]) -> dict[str, dict]:
+    """As metrics.summarize_seeds, but a metric's mean and std skip seeds where it is undefined (nan)."""
+    out = {}
+    for key in per_seed[0]:
+        values = [float(entry[key]) for entry in per_seed]
+        mean, std = metrics.mean_std([v for v in values if math.isfinite(v)])
+        out[key] = {"mean": mean, "std": std, "per_seed": values}
+    return out
+
+
+def run_scenario(cfg: ScenarioCfg, systems: list[System], progress: Callable[[str], None] | None = None,
+                 frame_callback: Callable | None = None, keep_trace: bool = True) -> dict:
+    """{"config", "scenario", "systems": {label: {metric: {"mean", "std", "per_seed"}}}} (JSON-able), plus
+    "traces" {label: Trace of world 0, first seed} (not JSON; pop it before dumping).
+
+    ``frame_callback(worlds)`` runs on every step of the first system's first seed (which then runs the full
+    episode time, so a video has a known length)."""
+    check_cfg(cfg)
+    if not systems:
+        raise ReasanError("no system to run")
+    config = json.loads(json.dumps({**asdict(cfg), "episode_s": cfg.duration_s}))
+    config["systems"] = {s.label: {k: (str(v) if v is not None else None) for k, v in asdict(s).items()
+                                   if k not in ("label",)} for s in systems}
+    result = {"config": config, "scenario": cfg.scenario, "systems": {}, "traces": {}}
+    multi = cfg.scenario == "multirobot"
+    for i, system in enumerate(systems):
+        per_seed = []
+        for j, seed in enumerate(cfg.seeds):
+            if progress is not None:
+                progress(f"{cfg.scenario} / {system.label} / seed {seed}")
+            worlds = ScenarioWorlds(cfg, system, seed)
+            callback = frame_callback if i == 0 and j == 0 else None
+            r = worlds.run(frame_callback=callback, trace=keep_trace and j == 0, stop_early=callback is None)
+            per_seed.append(episode_metrics(r, worlds.step_dt, multi))
+            if j == 0 and r["trace"] is not None:
+                result["traces"][system.label] = r["trace"]
+        result["systems"][system.label] = summarize_seeds(per_seed)
+    return result
+
+
+# -- tables ----------------------------------------------------------------------------------------------
+COLUMNS = (("success_percent", "succ %", 1), ("termination_percent", "term %", 1), ("timeout_percent", "TO %", 1),
+           ("collisions_per_min", "coll/min", 2), ("time_to_goal_s", "to goal s", 1),
+           ("min_clearance_m", "min clear m", 2))
+MULTI_COLUMNS = (("traversals_per_min", "trav/min", 2), ("robot_collisions", "robot coll", 1),
+                 ("reactions", "reactions", 1), ("reaction_distance_m", "react dist m", 2),
+                 ("min_robot_distance_m", "min robot m", 2))
+
+
+def format_rows(rows: list[tuple[str, dict]], columns=COLUMNS) -> str:
+    """Text table: rows (label, {metric: summary}) x columns (metric, header, digits)."""
+    cells = [[label] + [metrics.format_mean_std(stats[key], digits) if key in stats else "-"
+                        for key, _, digits in columns] for label, stats in rows]
+    header = [""] + [h for _, h, _ in columns]
+    widths = [max(len(r[i]) for r in cells + [header]) for i in range(len(header))]
+    lines = ["  ".join([header[0].ljust(widths[0])] + [h.rjust(w) for h, w in zip(header[1:], widths[1:])]).rstrip(),
+             "  ".join("-" * w for w in widths)]
+    lines += ["  ".join([r[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(r[1:], widths[1:])]) for r in cells]
+    return "\n".join(lines)
+
+
+def format_results(result: dict) -> str:
+    cfg = result["config"]
+    seeds = cfg["seeds"]
+    n = cfg["episodes"] * (cfg["robots"] if result["scenario"] == "multirobot" else 1)
+    title = (f"{result['scenario']}: {n} {'robot-episodes' if result['scenario'] == 'multirobot' else 'episodes'} x "
+             f"{len(seeds)} seed(s) {list(seeds)}, {cfg['episode_s']:g} s, {cfg['rays']} rays"
+             f"{', ONNX pipeline' if cfg['onnx'] else ''}; mean ± std over seeds")
+    rows = list(result["systems"].items())
+    cols = COLUMNS + (MULTI_COLUMNS if result["scenario"] == "multirobot" else ())
+    text = title + "\n" + format_rows(rows, cols)
+    broken = {lab: int(round(s["unstable_episodes"]["mean"] * len(seeds))) for lab, s in rows}
+    broken = {k: v for k, v in broken.items() if v}
+    return text + (f"\nsim failures left out: {broken}" if broken else "")
+
+
+def jsonable(result: dict) -> dict:
+    """The result without its traces."""
+    return {k: v for k, v in result.items() if k != "traces"}
