@@ -38,10 +38,9 @@ from reasan.tasks import rewards as R
 from reasan.tasks.bodies import Body, Contacts, loco_policy_path
 from reasan.tasks.commands import uniform
 from reasan.tasks.env import BatchedEnv
+from reasan.tasks.ray_task import FIDELITIES, RayTaskCfg, make_body
 from reasan.tasks.shield import PROPRIO_DIM as SHIELD_PROPRIO_DIM
-from reasan.tasks.shield import ShieldEnv
 
-FIDELITIES = ("kinematic", "physics")
 PROPRIO_DIM = 11
 PRIV_DIM = 5
 SCATTER, MAZE = 0, 1
@@ -147,31 +146,12 @@ class NavSceneCfg:
 
 
 @dataclass
-class NavEnvCfg:
-    num_envs: int = 1024
-    seed: int = 0
-    fidelity: str = "kinematic"
+class NavEnvCfg(RayTaskCfg):
     shield_model: str = "models/shield"
     """The frozen shield: a model folder (policy.pt preferred), policy.pt, checkpoint or .onnx."""
-    loco_model: str = "models/loco"
-    response_model: str = ""
-    """Kinematic response JSON; empty = <loco_model>/response.json."""
-    backend: str | None = None
-    sim_device: str = "cuda"
-    num_threads: int = 0
-    domain_rand: bool = True
-    kinematic_randomize: float = 0.1
     episode_length_s: float = 15.0
-    ray_noise: float = 0.05
-    ray_clip_m: float = 3.0
-    critic_ray_clip_m: float = 6.0
-    ttc_max_s: float = 3.0
-    ttc_temperature: float = 1e-4
-    base_contact_threshold_n: float = 1.0
-    min_upright_gravity_z: float = 0.75
     undesired_force_limit_n: float = 1.0
-    ang_vel_noise: float = 0.2
-    gravity_noise: float = 0.05
+    """Stricter than the shield's 5 N (the release's value)."""
     rewards: NavRewardWeights = field(default_factory=NavRewardWeights)
     reward_cfg: NavRewardCfg = field(default_factory=NavRewardCfg)
     curriculum: NavCurriculumCfg = field(default_factory=NavCurriculumCfg)
@@ -474,7 +454,7 @@ class NavEnv(BatchedEnv):
         num_static = max(b.layout.max_obstacles for b in banks)
         num_dyn = cfg.curriculum.max_dynamic
         self.num_pool_static = min(num_static, sc.physics_max_static) if cfg.fidelity == "physics" else num_static
-        inner = ShieldEnv._make_body(cfg, self.num_pool_static + num_dyn)
+        inner = make_body(cfg, self.num_pool_static + num_dyn)
         body = ShieldedBody(inner, cfg.shield_model, n, loco_model=cfg.loco_model)
         super().__init__(cfg, body.sim, go2.POLICY_DT_S, 3, cfg.seed)
         dev = self.device

@@ -13,13 +13,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import torch
 from tensordict import TensorDict
 
 from reasan.errors import ReasanError
-from reasan.paths import resolve_model_path
 from reasan.policies.frozen import LOCO_COMMAND_LIMITS
 from reasan.raycast.fan import LAYER_HEIGHTS_M, NUM_RAYS, fan_angles_rad
 from reasan.raycast.fan_torch import cast_fan_single_origin
@@ -27,11 +25,11 @@ from reasan.robots.go2 import go2
 from reasan.scene.layouts import DYNAMIC_HEIGHT_M, DYNAMIC_SHAPES, ObstacleLayout, softchase_static
 from reasan.scene.motion import MotionCfg, SoftChase
 from reasan.tasks import rewards as R
-from reasan.tasks.bodies import Body, KinematicBody, PhysicsBody
+from reasan.tasks.bodies import Body
 from reasan.tasks.commands import uniform
 from reasan.tasks.env import BatchedEnv
+from reasan.tasks.ray_task import FIDELITIES, RayTaskCfg, make_body
 
-FIDELITIES = ("kinematic", "physics")
 VARIANTS = ("rea", "stat", "heu")
 PROPRIO_DIM = 12
 PRIV_DIM = 6
@@ -99,33 +97,10 @@ class ShieldSceneCfg:
 
 
 @dataclass
-class ShieldEnvCfg:
-    num_envs: int = 1024
-    seed: int = 0
-    fidelity: str = "kinematic"
-    """kinematic (fitted planar response; fast) or physics (the frozen loco policy in MuJoCo)."""
+class ShieldEnvCfg(RayTaskCfg):
     variant: str = "rea"
     stage: int = 1
     """1: static obstacles only; 2: + SoftChase obstacles by level and returning commands."""
-    loco_model: str = "models/loco"
-    response_model: str = ""
-    """Kinematic response JSON; empty = <loco_model>/response.json."""
-    backend: str | None = None
-    sim_device: str = "cuda"
-    num_threads: int = 0
-    domain_rand: bool = True
-    kinematic_randomize: float = 0.1
-    episode_length_s: float = 20.0
-    ray_noise: float = 0.05
-    ray_clip_m: float = 3.0
-    critic_ray_clip_m: float = 6.0
-    ttc_max_s: float = 3.0
-    ttc_temperature: float = 1e-4
-    base_contact_threshold_n: float = 1.0
-    min_upright_gravity_z: float = 0.75
-    undesired_force_limit_n: float = 5.0
-    ang_vel_noise: float = 0.2
-    gravity_noise: float = 0.05
     commands: ShieldCommandCfg = field(default_factory=ShieldCommandCfg)
     rewards: ShieldRewardWeights = field(default_factory=ShieldRewardWeights)
     curriculum: ShieldCurriculumCfg = field(default_factory=ShieldCurriculumCfg)
@@ -146,10 +121,6 @@ def check_cfg(cfg: ShieldEnvCfg) -> None:
         raise ReasanError(f"env.stage={cfg.stage}; valid: 1, 2")
     if cfg.variant == "stat" and cfg.stage != 1:
         raise ReasanError("the stat variant trains stage 1 only; use env.stage=1")
-
-
-def response_path(cfg: ShieldEnvCfg) -> Path:
-    return resolve_model_path(cfg.response_model or Path(cfg.loco_model) / "response.json")
 
 
 def nearest_obstacles(layout: ObstacleLayout, xy: torch.Tensor, k: int) -> torch.Tensor:
@@ -176,7 +147,7 @@ class ShieldEnv(BatchedEnv):
         n = cfg.num_envs
         bank = softchase_static(cfg.scene.bank_size, cfg.seed, max_static=cfg.scene.max_static)
         num_static, num_dyn = bank.max_obstacles, cfg.curriculum.max_dynamic
-        body = self._make_body(cfg, num_static + num_dyn)
+        body = make_body(cfg, num_static + num_dyn)
         super().__init__(cfg, body.sim, go2.POLICY_DT_S, 3, cfg.seed)
         dev = self.device
         self.body: Body = body
@@ -204,17 +175,6 @@ class ShieldEnv(BatchedEnv):
         self.ray_obstacle_vel_b = torch.zeros(n, NUM_RAYS, 2, device=dev)
         self.ray_hit_dynamic = torch.zeros(n, NUM_RAYS, dtype=torch.bool, device=dev)
         self.reset()
-
-    @staticmethod
-    def _make_body(cfg: ShieldEnvCfg, num_slots: int) -> Body:
-        if cfg.fidelity == "physics":
-            return PhysicsBody(cfg.num_envs, num_slots, Path(cfg.loco_model), cfg.seed, cfg.backend, cfg.sim_device,
-                               cfg.num_threads, cfg.domain_rand)
-        from reasan.sim.kinematic import ResponseModel
-
-        device = cfg.sim_device if cfg.sim_device.startswith("cuda") and torch.cuda.is_available() else "cpu"
-        gen = torch.Generator(device=device).manual_seed(cfg.seed + 1)
-        return KinematicBody(cfg.num_envs, ResponseModel.load(response_path(cfg)), device, gen, cfg.kinematic_randomize)
 
     def _rand(self, low, high, shape) -> torch.Tensor:
         return uniform(low, high, shape, self.generator, self.device)

@@ -1,0 +1,57 @@
+"""What the shield and navigation tasks share: the config of a robot that senses the 180-ray fan and walks
+under a velocity command in either fidelity, and building its Body."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from reasan.paths import resolve_model_path
+from reasan.tasks.bodies import Body, KinematicBody, PhysicsBody
+
+FIDELITIES = ("kinematic", "physics")
+
+
+@dataclass
+class RayTaskCfg:
+    num_envs: int = 1024
+    seed: int = 0
+    fidelity: str = "kinematic"
+    """kinematic (fitted planar response; fast) or physics (the frozen loco policy in MuJoCo)."""
+    loco_model: str = "models/loco"
+    response_model: str = ""
+    """Kinematic response JSON; empty = <loco_model>/response.json."""
+    backend: str | None = None
+    sim_device: str = "cuda"
+    num_threads: int = 0
+    domain_rand: bool = True
+    kinematic_randomize: float = 0.1
+    episode_length_s: float = 20.0
+    ray_noise: float = 0.05
+    ray_clip_m: float = 3.0
+    critic_ray_clip_m: float = 6.0
+    ttc_max_s: float = 3.0
+    ttc_temperature: float = 1e-4
+    base_contact_threshold_n: float = 1.0
+    min_upright_gravity_z: float = 0.75
+    undesired_force_limit_n: float = 5.0
+    ang_vel_noise: float = 0.2
+    gravity_noise: float = 0.05
+
+
+def response_path(cfg: RayTaskCfg) -> Path:
+    return resolve_model_path(cfg.response_model or Path(cfg.loco_model) / "response.json")
+
+
+def make_body(cfg: RayTaskCfg, num_obstacle_slots: int) -> Body:
+    """The robot of cfg.fidelity for cfg.num_envs worlds with room for this many obstacles per world."""
+    if cfg.fidelity == "physics":
+        return PhysicsBody(cfg.num_envs, num_obstacle_slots, Path(cfg.loco_model), cfg.seed, cfg.backend,
+                           cfg.sim_device, cfg.num_threads, cfg.domain_rand)
+    from reasan.sim.kinematic import ResponseModel
+
+    device = cfg.sim_device if cfg.sim_device.startswith("cuda") and torch.cuda.is_available() else "cpu"
+    gen = torch.Generator(device=device).manual_seed(cfg.seed + 1)
+    return KinematicBody(cfg.num_envs, ResponseModel.load(response_path(cfg)), device, gen, cfg.kinematic_randomize)
