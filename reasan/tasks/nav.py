@@ -159,7 +159,17 @@ class NavEnvCfg(RayTaskCfg):
     motion: MotionCfg = field(default_factory=MotionCfg)
 
 
+def missing_shield_check(shield_model) -> Path:
+    """The shield model's resolved path; a one-line error naming how to get one when it is missing."""
+    path = resolve_model_path(shield_model)
+    if not path.exists():
+        raise ReasanError(f"shield model {str(path)!r} not found; train one with reasan-train shield and export it "
+                          f"(reasan-export RUN --out models/shield), or set env.shield_model")
+    return path
+
+
 def check_cfg(cfg: NavEnvCfg) -> None:
+    missing_shield_check(cfg.shield_model)  # before the scene banks take seconds to build
     if cfg.fidelity not in FIDELITIES:
         raise ReasanError(f"env.fidelity={cfg.fidelity!r}; valid: {', '.join(FIDELITIES)}")
     if cfg.scene.scatter_guidance_subcells < 1 or cfg.scene.scatter_guidance_subcells % 2 == 0:
@@ -246,10 +256,7 @@ class ShieldedBody(Body):
         self.inner = inner
         self.sim = inner.sim
         dev = inner.sim.device
-        path = resolve_model_path(shield_model)
-        if not path.exists():
-            raise ReasanError(f"shield model {str(path)!r} not found; train one with reasan-train shield and export it "
-                              f"(reasan-export RUN --out models/shield), or set env.shield_model")
+        path = missing_shield_check(shield_model)
         self.shield = load_frozen(loco_policy_path(path), "shield", num_worlds, device=dev)
         self.shield.check_obs_dim(SHIELD_PROPRIO_DIM + NUM_RAYS, "the shield inside the nav task")
         if hasattr(self.shield, "check_finite"):
