@@ -31,6 +31,8 @@ def main() -> None:
                    help="checkpoints that ended earlier training stages (their iterations and minutes are listed)")
     args = p.parse_args()
     export = json.loads((args.model_dir / "export.json").read_text())
+    if export["family"] == "estimator":
+        return estimator_card(args, export)
     card = {
         "module": export["family"],
         "task": export["task"],
@@ -55,6 +57,24 @@ def main() -> None:
         card["stages"].append({"checkpoint": stage.name, "task": info["task"], "iterations": int(ckpt["iter"]) + 1,
                                "fidelity": info["env_cfg"].get("fidelity"), "env_steps": info.get("total_env_steps"),
                                "train_minutes": round(info.get("train_seconds", 0.0) / 60.0, 1)})
+    (args.model_dir / "card.json").write_text(json.dumps(card, indent=2) + "\n")
+    print(f"wrote {args.model_dir / 'card.json'}")
+
+
+def estimator_card(args, export: dict) -> None:
+    """The estimator's card: epochs, data and losses from its training checkpoint instead of PPO iterations."""
+    source = Path(export["checkpoint"])  # the training checkpoint holds the config and the time trained
+    ckpt = torch.load(source, map_location="cpu", weights_only=False)
+    card = {
+        "module": "estimator", "variant": export["variant"], "date": datetime.date.today().isoformat(),
+        "epochs": export["epochs"], "val_conservative_loss": export["val_loss"], "trained_on": args.trained_on,
+        "training_minutes": args.minutes, "gpu_minutes": args.gpu_minutes,
+        "onnx_parity_max_abs_error": export["parity_max_abs_error"],
+        "evaluation": json.loads(args.eval.read_text()),
+        "interface": {k: v for k, v in export.items() if k not in PROVENANCE_KEYS + ("variant", "epochs", "val_loss")},
+        "train_seconds": ckpt["train_seconds"], "config": ckpt["cfg"], "source_checkpoint": source.name,
+        "notes": args.notes,
+    }
     (args.model_dir / "card.json").write_text(json.dumps(card, indent=2) + "\n")
     print(f"wrote {args.model_dir / 'card.json'}")
 
