@@ -95,7 +95,9 @@ class Trainer:
     def _resume(self, path: Path) -> None:
         ckpt = load_checkpoint(path, map_location=self.device)
         check_compatible(ckpt["infos"], self.infos, path)
-        self.alg.load(ckpt, None, strict=True)
+        # a checkpoint slimmed to its weights (to carry it to a GPU job) resumes with a fresh optimizer
+        load_cfg = dict(self.alg.get_default_load_cfg(), optimizer="optimizer_state_dict" in ckpt)
+        self.alg.load(ckpt, load_cfg, strict=True)
         self.start_iteration = int(ckpt["iter"]) + 1
         self.total_env_steps = int(ckpt["infos"].get("total_env_steps", 0))
         self.train_seconds = float(ckpt["infos"].get("train_seconds", 0.0))

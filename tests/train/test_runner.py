@@ -88,6 +88,19 @@ def test_trainer_resume_loads_weights(checkpoint_path, tmp_path, make_loco_cfg):
     assert list(tmp_path.glob("*.tmp")) == []
 
 
+def test_resume_from_weights_without_optimizer_state(checkpoint_path, tmp_path, make_loco_cfg):
+    """A checkpoint slimmed to its weights (to carry it to a GPU job) resumes with a fresh optimizer."""
+    task = get_task("loco")
+    ckpt = load_checkpoint(checkpoint_path)
+    slim = tmp_path / "model_slim.pt"
+    torch.save({k: v for k, v in ckpt.items() if k != "optimizer_state_dict"}, slim)
+    env_cfg = make_loco_cfg(ENVS, clean=False)
+    trainer = Trainer(task, env_cfg, task.agent_cfg(), task.make_env(env_cfg), tmp_path / "run", device="cpu", resume=slim)
+    assert trainer.start_iteration == ITERS
+    for key, value in ckpt["critic_state_dict"].items():
+        torch.testing.assert_close(trainer.alg.save()["critic_state_dict"][key], value)
+
+
 def test_check_compatible(checkpoint_path, make_loco_cfg):
     task = get_task("loco")
     infos = load_checkpoint(checkpoint_path)["infos"]
