@@ -38,7 +38,7 @@ from reasan.tasks import rewards as R
 from reasan.tasks.bodies import Body, Contacts, loco_policy_path
 from reasan.tasks.commands import uniform
 from reasan.tasks.env import BatchedEnv
-from reasan.tasks.ray_task import FIDELITIES, RayTaskCfg, make_body
+from reasan.tasks.ray_task import FIDELITIES, RaySensing, RayTaskCfg, make_body
 from reasan.tasks.shield import PROPRIO_DIM as SHIELD_PROPRIO_DIM
 
 PROPRIO_DIM = 11
@@ -450,7 +450,7 @@ def _unit(v: torch.Tensor) -> torch.Tensor:
 # -- the env --------------------------------------------------------------------------------------------
 
 
-class NavEnv(BatchedEnv):
+class NavEnv(BatchedEnv, RaySensing):
     """Observation groups: proprio (11), rays (180, normalised, noisy), priv (5), critic_rays (540)."""
 
     def __init__(self, cfg: NavEnvCfg):
@@ -741,19 +741,7 @@ class NavEnv(BatchedEnv):
 
     def proprio_obs(self, noise: bool = True) -> torch.Tensor:
         """(N, 11): gyro x 0.25, projected gravity, goal in the yaw frame (m), previous nav action (raw)."""
-        b, cfg = self.body, self.cfg
-        gyro, grav = b.base_ang_vel_b * 0.25, b.projected_gravity
-        if noise:
-            gyro = gyro + self._rand(-cfg.ang_vel_noise, cfg.ang_vel_noise, gyro.shape)
-            grav = grav + self._rand(-cfg.gravity_noise, cfg.gravity_noise, grav.shape)
-        return torch.cat([gyro, grav, self.goal_b(), self.actions], dim=1)
-
-    def ray_obs(self, noise: bool = True) -> torch.Tensor:
-        """(N, 180): min over layers, clipped, / clip, + U(+-ray_noise)."""
-        rays = self.ray_dist_m / self.cfg.ray_clip_m
-        if noise and self.cfg.ray_noise > 0:
-            rays = rays + self._rand(-self.cfg.ray_noise, self.cfg.ray_noise, rays.shape)
-        return rays
+        return torch.cat([self.gyro_gravity_obs(noise), self.goal_b(), self.actions], dim=1)
 
     def _observations(self) -> TensorDict:
         n, cfg = self.num_envs, self.cfg

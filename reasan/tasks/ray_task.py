@@ -55,3 +55,24 @@ def make_body(cfg: RayTaskCfg, num_obstacle_slots: int) -> Body:
     device = cfg.sim_device if cfg.sim_device.startswith("cuda") and torch.cuda.is_available() else "cpu"
     gen = torch.Generator(device=device).manual_seed(cfg.seed + 1)
     return KinematicBody(cfg.num_envs, ResponseModel.load(response_path(cfg)), device, gen, cfg.kinematic_randomize)
+
+
+class RaySensing:
+    """Observation pieces the shield and navigation envs share (mixed into BatchedEnv subclasses that have
+    ``body``, ``cfg`` (a RayTaskCfg), ``ray_dist_m`` (N, 180) and ``_rand``)."""
+
+    def gyro_gravity_obs(self, noise: bool = True) -> torch.Tensor:
+        """(N, 6): base angular velocity x 0.25 and projected gravity, + U(+-noise) each when noise."""
+        b, cfg = self.body, self.cfg
+        gyro, grav = b.base_ang_vel_b * 0.25, b.projected_gravity
+        if noise:
+            gyro = gyro + self._rand(-cfg.ang_vel_noise, cfg.ang_vel_noise, gyro.shape)
+            grav = grav + self._rand(-cfg.gravity_noise, cfg.gravity_noise, grav.shape)
+        return torch.cat([gyro, grav], dim=1)
+
+    def ray_obs(self, noise: bool = True) -> torch.Tensor:
+        """(N, 180): min over layers, clipped, / clip, + U(+-ray_noise) when noise."""
+        rays = self.ray_dist_m / self.cfg.ray_clip_m
+        if noise and self.cfg.ray_noise > 0:
+            rays = rays + self._rand(-self.cfg.ray_noise, self.cfg.ray_noise, rays.shape)
+        return rays

@@ -28,7 +28,7 @@ from reasan.tasks import rewards as R
 from reasan.tasks.bodies import Body
 from reasan.tasks.commands import uniform
 from reasan.tasks.env import BatchedEnv
-from reasan.tasks.ray_task import FIDELITIES, RayTaskCfg, make_body
+from reasan.tasks.ray_task import FIDELITIES, RaySensing, RayTaskCfg, make_body
 
 VARIANTS = ("rea", "stat", "heu")
 PROPRIO_DIM = 12
@@ -139,7 +139,7 @@ def _gather(t: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     return torch.gather(t, 1, view)
 
 
-class ShieldEnv(BatchedEnv):
+class ShieldEnv(BatchedEnv, RaySensing):
     """Observation groups: proprio (12), rays (180, normalised, noisy), priv (6), critic_rays (540 = 3 layers / 6 m)."""
 
     def __init__(self, cfg: ShieldEnvCfg):
@@ -375,19 +375,7 @@ class ShieldEnv(BatchedEnv):
     # -- observations --------------------------------------------------------------------------------
     def proprio_obs(self, noise: bool = True) -> torch.Tensor:
         """(N, 12): gyro x 0.25, projected gravity, input command (raw), previous shield action (raw)."""
-        b, cfg = self.body, self.cfg
-        gyro, grav = b.base_ang_vel_b * 0.25, b.projected_gravity
-        if noise:
-            gyro = gyro + self._rand(-cfg.ang_vel_noise, cfg.ang_vel_noise, gyro.shape)
-            grav = grav + self._rand(-cfg.gravity_noise, cfg.gravity_noise, grav.shape)
-        return torch.cat([gyro, grav, self.commands, self.actions], dim=1)
-
-    def ray_obs(self, noise: bool = True) -> torch.Tensor:
-        """(N, 180): min over layers, clipped, / clip, + U(+-ray_noise)."""
-        rays = self.ray_dist_m / self.cfg.ray_clip_m
-        if noise and self.cfg.ray_noise > 0:
-            rays = rays + self._rand(-self.cfg.ray_noise, self.cfg.ray_noise, rays.shape)
-        return rays
+        return torch.cat([self.gyro_gravity_obs(noise), self.commands, self.actions], dim=1)
 
     def _observations(self) -> TensorDict:
         n, cfg = self.num_envs, self.cfg
