@@ -16,6 +16,7 @@ from pathlib import Path
 import torch
 
 from reasan.errors import ReasanError
+from reasan.geometry import yaw_from_quat
 from reasan.paths import resolve_model_path
 from reasan.scene.layouts import ObstacleLayout
 from reasan.sim.kinematic import KinematicSim, ResponseModel
@@ -159,8 +160,6 @@ class PhysicsBody(Body):
         self._refresh()
 
     def _refresh(self) -> None:
-        from reasan.geometry import yaw_from_quat
-
         loco = self.loco
         self.base_pos_w = loco.base_pos_w
         self.base_yaw_rad = yaw_from_quat(loco.base_quat_w)
