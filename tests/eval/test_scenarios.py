@@ -17,9 +17,9 @@ import pytest
 import torch
 import torch.nn as nn
 from PIL import Image
-from tensordict import TensorDict
 
 from reasan import config
+from reasan.deploy.policy import build_actor
 from reasan.cli import play as play_cli
 from reasan.deploy.export import export_run
 from reasan.deploy.metadata import METADATA_KEY
@@ -28,7 +28,6 @@ from reasan.eval import paper, scenarios
 from reasan.eval.scenarios import ScenarioCfg, ScenarioWorlds, goal_command, make_systems, run_scenario, scene_batch
 from reasan.paths import MODELS_DIR
 from reasan.policies.agent import RayAgentCfg, RayEncoderCfg, RecurrentModelCfg
-from reasan.policies.ray_model import RayRNNModel
 
 LOCO = MODELS_DIR / "loco"
 pytestmark = [pytest.mark.skipif(not (LOCO / "policy.pt").is_file(), reason="needs the shipped loco model"),
@@ -45,11 +44,8 @@ def tiny_checkpoint(path, family: str, env_cfg: dict, seed: int):
     dims = DIMS[family]
     infos = {"reasan": 1, "task": family, "family": family, "env_cfg": env_cfg, "agent_cfg": config.to_dict(agent),
              "obs_dims": dims, "num_actions": 3, "total_env_steps": 0, "train_seconds": 0.0, "env_state": {}}
-    rsl = agent.to_rsl_rl()
-    groups = rsl["obs_groups"]["actor"]
     torch.manual_seed(seed)
-    actor = RayRNNModel(TensorDict({g: torch.zeros(1, dims[g]) for g in groups}, batch_size=[1]), {"actor": groups},
-                        "actor", 3, **{k: v for k, v in rsl["actor"].items() if k != "class_name"})
+    actor = build_actor(infos, None)  # random weights
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.save({"actor_state_dict": actor.state_dict(), "iter": 1, "infos": infos}, path)
     return path

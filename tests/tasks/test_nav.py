@@ -6,12 +6,11 @@ import warnings
 
 import pytest
 import torch
-from tensordict import TensorDict
 
 from reasan import config
+from reasan.deploy.policy import build_actor
 from reasan.deploy.metadata import nav_metadata
 from reasan.policies.agent import RayAgentCfg, RayEncoderCfg, RecurrentModelCfg
-from reasan.policies.ray_model import RayRNNModel
 from reasan.tasks.nav import MAZE, SCATTER, NavEnv, NavEnvCfg, ShieldLineageWarning, shield_loco_mismatch
 from reasan.tasks.registry import get_task
 from reasan.train.runner import Trainer
@@ -34,11 +33,8 @@ def save_shield(path, loco_model="models/loco", seed=0):
     dims = {"proprio": 12, "priv": 6, "rays": 180, "critic_rays": 540}
     infos = {"reasan": 1, "task": "shield", "family": "shield", "env_cfg": {"loco_model": str(loco_model)},
              "agent_cfg": config.to_dict(agent), "obs_dims": dims, "num_actions": 3}
-    rsl = agent.to_rsl_rl()
-    groups = rsl["obs_groups"]["actor"]
     torch.manual_seed(seed)
-    actor = RayRNNModel(TensorDict({g: torch.zeros(1, dims[g]) for g in groups}, batch_size=[1]), {"actor": groups},
-                        "actor", 3, **{k: v for k, v in rsl["actor"].items() if k != "class_name"})
+    actor = build_actor(infos, None)  # random weights
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.save({"actor_state_dict": actor.state_dict(), "iter": 0, "infos": infos}, path)
     return path
