@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import tempfile
@@ -14,16 +15,25 @@ from pathlib import Path
 import torch
 
 from reasan.cli import user_errors
+from reasan.devices import torch_device
 from reasan.errors import ReasanError
 
 TARGETS = ("sim", "shield", "raycast", "pipeline")
 
 
+def _sync() -> None:
+    """Wait for queued GPU work, so that the clock reads finished work (kernels launch asynchronously)."""
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        torch.cuda.synchronize()
+
+
 def _rate(fn, steps: int, num_envs: int) -> float:
     fn()  # warm-up: first call allocates and, on warp, compiles
+    _sync()
     start = time.perf_counter()
     for _ in range(steps):
         fn()
+    _sync()
     return steps * num_envs / (time.perf_counter() - start)
 
 
@@ -49,8 +59,10 @@ def _policy_rates(task_name: str, env_cfg, env, device: str, steps: int, train_i
         if device.startswith("cuda"):
             torch.cuda.reset_peak_memory_stats()
         trainer.train(1, verbose=False)  # warm-up iteration
+        _sync()
         start = time.perf_counter()
         trainer.train(train_iterations, verbose=False)
+        _sync()
         training = train_iterations * agent.num_steps_per_env * env.num_envs / (time.perf_counter() - start)
     return inference, training
 
@@ -91,15 +103,13 @@ def bench_shield(num_envs: int, fidelity: str, backend: str | None, device: str,
             "inference": inference, "training": training, "peak_gpu_gb": peak_gb}
 
 
-def _ms_per_call(fn, device: str, repeats: int = 5) -> float:
+def _ms_per_call(fn, repeats: int = 5) -> float:
     fn()
-    if device.startswith("cuda"):
-        torch.cuda.synchronize()
+    _sync()
     start = time.perf_counter()
     for _ in range(repeats):
         fn()
-    if device.startswith("cuda"):
-        torch.cuda.synchronize()
+    _sync()
     return (time.perf_counter() - start) / repeats * 1e3
 
 
@@ -122,9 +132,9 @@ def bench_raycast(num_worlds: int, device: str, num_obstacles: int = 40) -> dict
     quat[:, 0] = 1.0
     origins = fan_origins_w(base, torch.zeros(n, device=device))
     fan = _ms_per_call(lambda: cast_fan(origins, torch.zeros(n, device=device), kind, center, half, yaw, height, vel,
-                                        reference_w=base), device)
+                                        reference_w=base))
     dirs = directions_sensor_frame(torch.as_tensor(pattern_frame(cached_pattern(), 1))).to(device)
-    lidar = _ms_per_call(lambda: cast_lidar(base, quat, MOUNT_POS_BASE_M, dirs, kind, center, half, yaw, height), device)
+    lidar = _ms_per_call(lambda: cast_lidar(base, quat, MOUNT_POS_BASE_M, dirs, kind, center, half, yaw, height))
     ranges = cast_lidar(base, quat, MOUNT_POS_BASE_M, dirs, kind, center, half, yaw, height)
     mount = torch.tensor(MOUNT_POS_BASE_M, device=device)
 
@@ -132,7 +142,7 @@ def bench_raycast(num_worlds: int, device: str, num_obstacles: int = 40) -> dict
         points, valid = hit_points_base(mount, dirs[None].expand(n, -1, -1), ranges)
         return bin_points(points, valid)
 
-    return {"num_worlds": n, "fan_ms": fan, "lidar_ms": lidar, "binning_ms": _ms_per_call(binning, device)}
+    return {"num_worlds": n, "fan_ms": fan, "lidar_ms": lidar, "binning_ms": _ms_per_call(binning)}
 
 
 PIPELINE_OBS_DIMS = {
@@ -297,15 +307,22 @@ def main(argv=None) -> None:
             args.out.write_text(json.dumps(r, indent=2) + "\n")
             print(f"wrote {args.out}")
         return
-    device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
+    device = str(torch_device(args.device or ("cuda" if torch.cuda.is_available() else "cpu")))
     if args.target == "raycast":
         worlds = args.num_worlds or [4096 if device.startswith("cuda") else 256]
         print(f"ray casting on {device} ({torch.cuda.get_device_name() if device.startswith('cuda') else os.cpu_count()} "
               f"{'' if device.startswith('cuda') else 'cores'}), 40 obstacles per world; ms per call")
         print(f"{'worlds':>7} {'fan 540 rays':>13} {'lidar 6000 rays':>16} {'binning':>9}")
+        rows = 0
         for n in worlds:
             r = bench_raycast(n, device)
+            figures = (r["fan_ms"], r["lidar_ms"], r["binning_ms"])
+            if not all(math.isfinite(v) and v > 0.0 for v in figures):
+                raise ReasanError(f"raycast benchmark on {device} with {n} worlds gave no valid timing {figures}")
             print(f"{r['num_worlds']:>7} {r['fan_ms']:>13.2f} {r['lidar_ms']:>16.2f} {r['binning_ms']:>9.2f}", flush=True)
+            rows += 1
+        if rows == 0:
+            raise ReasanError("raycast benchmark measured nothing; give --num-worlds one or more positive counts")
         return
     cpu = f"{os.cpu_count()} cores ({platform.processor() or platform.machine()})"
     gpu = torch.cuda.get_device_name() if device.startswith("cuda") else "none"
@@ -320,11 +337,12 @@ def main(argv=None) -> None:
         print("figures are env-steps/s (one env-step = one 50 Hz policy step of one robot)")
         return
     print(f"loco task, policy step = 4 physics substeps of 5 ms; CPU: {cpu}; GPU: {gpu}; learner on {device}")
-    print(f"{'envs':>6} {'backend':>8} {'threads':>8} {'physics':>12} {'+inference':>12} {'+training':>12} {'peak GPU GB':>12}")
+    print(f"{'envs':>6} {'backend':>8} {'threads':>8} {'physics':>12} {'+inference':>12} {'+training':>12} "
+          f"{'train/infer':>12} {'peak GPU GB':>12}")
     for n in args.num_envs:
         r = bench_sim(n, args.backend, device, args.steps, args.threads, args.train_iterations)
         print(f"{r['num_envs']:>6} {r['backend']:>8} {r['threads']:>8} {r['physics']:>12,.0f} {r['inference']:>12,.0f} "
-              f"{r['training']:>12,.0f} {r['peak_gpu_gb']:>12.2f}", flush=True)
+              f"{r['training']:>12,.0f} {r['training'] / r['inference']:>12.2f} {r['peak_gpu_gb']:>12.2f}", flush=True)
     print("figures are env-steps/s (one env-step = one 50 Hz policy step of one robot)")
 
 

@@ -15,6 +15,7 @@ import torch
 
 from reasan import config
 from reasan.cli import user_errors
+from reasan.devices import torch_device
 from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg, agent_cfg_type
 from reasan.tasks.registry import TASKS, get_task
@@ -150,9 +151,7 @@ def main(argv=None) -> None:
     if args.gpus > 1:
         return launch_multi_gpu(args.gpus, argv)
     cfg, resume_path = resolve_cfg(args)
-    device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ReasanError(f"--device {device} but torch sees no CUDA device; use --device cpu")
+    device = str(torch_device(args.device or ("cuda" if torch.cuda.is_available() else "cpu")))
     rank, local_rank = int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0"))
     if int(os.getenv("WORLD_SIZE", "1")) > 1:  # one process per GPU (torchrun); seeds differ per rank
         if device.startswith("cuda"):

@@ -39,6 +39,7 @@ from pathlib import Path
 
 import torch
 
+from reasan.devices import warp_device
 from reasan.errors import ReasanError
 from reasan.paths import MODELS_DIR, resolve_model_path
 from reasan.estimator.dataset import ShardWriter
@@ -270,7 +271,7 @@ def cast_gt_fan(origins_xy_w: torch.Tensor, reference_w: torch.Tensor, yaw_rad: 
         raise ValueError(f"the fused fan kernel takes 3 layers, got {len(layer_heights_m)}")
     dist = torch.empty(n, num_origins, len(fan_angles_rad()), device=dev)
     wp.init()
-    wp.launch(_gt_fan_kernel, dim=tuple(dist.shape), device=wp.device_from_torch(dev), inputs=[
+    wp.launch(_gt_fan_kernel, dim=tuple(dist.shape), device=warp_device(dev), inputs=[
         wp.from_torch(_f32(origins_xy_w)), wp.from_torch(_f32(reference_w)),
         wp.from_torch(torch.tensor(layer_heights_m, dtype=torch.float32, device=dev)), wp.from_torch(_f32(yaw_rad)),
         wp.from_torch(fan_angles_rad().to(dev)), *near.kernel_inputs(), int(near.kind.shape[1]), float(cap_m),
@@ -287,7 +288,7 @@ def cast_lidar_culled(origin_w: torch.Tensor, reference_w: torch.Tensor, base_qu
     n, dev = origin_w.shape[0], origin_w.device
     out = torch.empty(n, directions.shape[1], device=dev)
     wp.init()
-    wp.launch(_lidar_culled_kernel, dim=tuple(out.shape), device=wp.device_from_torch(dev), inputs=[
+    wp.launch(_lidar_culled_kernel, dim=tuple(out.shape), device=warp_device(dev), inputs=[
         wp.from_torch(_f32(origin_w)), wp.from_torch(_f32(reference_w)), wp.from_torch(_f32(base_quat_w)),
         wp.from_torch(_f32(directions)), *near.kernel_inputs(), wp.from_torch(_f32(near.top_m)),
         int(near.kind.shape[1]), float(cap_m), wp.from_torch(out)])

@@ -19,7 +19,8 @@ class RecurrentModelCfg:
 
 @dataclass
 class PpoCfg:
-    num_learning_epochs: int = 10
+    num_learning_epochs: int = 5
+    """rsl-rl's default and half the update cost of the authors' release (10); docs/performance.md."""
     num_mini_batches: int = 4
     clip_param: float = 0.2
     gamma: float = 0.99
@@ -31,6 +32,8 @@ class PpoCfg:
     use_clipped_value_loss: bool = True
     schedule: str = "adaptive"
     desired_kl: float = 0.01
+    use_mixed_precision: bool = False
+    """bf16 autocast for the update's forward passes (rsl-rl's option)."""
 
 
 @dataclass
@@ -38,6 +41,9 @@ class AgentCfg:
     num_steps_per_env: int = 24
     max_iterations: int = 5000
     save_interval: int = 50
+    tf32: bool = True
+    """On CUDA, let matmuls and cuDNN use TF32 (10-bit mantissa inputs, fp32 accumulation): the PPO update
+    runs several times faster and the policy-gradient noise dwarfs the rounding."""
     model: RecurrentModelCfg = field(default_factory=RecurrentModelCfg)
     ppo: PpoCfg = field(default_factory=PpoCfg)
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import torch
 
+from reasan.devices import warp_device
 from reasan.errors import ReasanError
 from reasan.raycast.primitives import ray_box, ray_cylinder
 
@@ -130,7 +131,7 @@ def cast_fan(
     vel = torch.empty(n, num_origins, num_rays, 2, device=dev)
     num_obstacles = int(kind.shape[1])
     wp.init()
-    wp_dev = wp.device_from_torch(dev)
+    wp_dev = warp_device(dev)
     wp.launch(_fan_kernel, dim=(n, num_origins, num_rays), device=wp_dev, inputs=[
         wp.from_torch(f32(origins_w)), wp.from_torch(f32(reference_w)), wp.from_torch(f32(yaw_rad)),
         wp.from_torch(fan_angles_rad(num_rays).to(dev)), wp.from_torch(kind.to(device=dev, dtype=torch.int32).contiguous()),

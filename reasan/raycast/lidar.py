@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import torch
 
+from reasan.devices import warp_device
 from reasan.errors import ReasanError
 from reasan.raycast.primitives import ray_box, ray_cylinder
 
@@ -75,7 +76,7 @@ def cast_lidar(
     dirs = directions_s if directions_s.dim() == 3 else directions_s[None].expand(n, -1, -1)
     out = torch.empty(n, dirs.shape[1], device=dev)
     wp.init()
-    wp.launch(_lidar_kernel, dim=(n, dirs.shape[1]), device=wp.device_from_torch(dev), inputs=[
+    wp.launch(_lidar_kernel, dim=(n, dirs.shape[1]), device=warp_device(dev), inputs=[
         wp.from_torch(f32(base_pos_w)), wp.from_torch(f32(base_quat_w)),
         wp.from_torch(torch.tensor(mount_pos_b, dtype=torch.float32, device=dev)), wp.from_torch(f32(dirs)),
         wp.from_torch(kind.to(device=dev, dtype=torch.int32).contiguous()), wp.from_torch(f32(center_xy_m)),

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 import torch
 
+from reasan.devices import require_warp_backend, warp_device
 from reasan.errors import ReasanError
 from reasan.sim.batched import BatchedSim, PdJoints, contact_sensor_layout
 
@@ -72,13 +73,9 @@ class WarpSim(BatchedSim):
 
     def __init__(self, model: mujoco.MjModel, num_worlds: int, joints: PdJoints, device: str | torch.device = "cuda",
                  nconmax: int = 24, njmax: int = 96):
-        if mjw is None:
-            raise ReasanError("--backend warp needs mujoco_warp and warp-lang: pip install mujoco-warp==4.0.0 warp-lang==1.20.1")
-        self.device = torch.device(device)
-        if self.device.type == "cuda" and not torch.cuda.is_available():
-            raise ReasanError("--backend warp on cuda but torch sees no CUDA device; use --backend cpu")
+        self.device = require_warp_backend(device)
+        self._wp_device = warp_device(self.device)
         wp.init()
-        self._wp_device = wp.device_from_torch(self.device) if self.device.type == "cuda" else "cpu"
         self.model = model
         self.num_worlds = num_worlds
         self.joints = joints

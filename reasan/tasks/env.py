@@ -133,6 +133,7 @@ class BatchedEnv(VecEnv, abc.ABC):
         episode_s = (self.episode_length_buf[env_ids].float() * self.step_dt).clamp(min=self.step_dt)
         for name, sums in self._episode_sums.items():
             log[f"/episode_reward/{name}"] = float((sums[env_ids] / episode_s).mean())
+        log.update(self._reset_envs(env_ids))  # the task still sees the ended episodes' sums and lengths
+        for sums in self._episode_sums.values():
             sums[env_ids] = 0.0
-        log.update(self._reset_envs(env_ids))
         self.episode_length_buf[env_ids] = 0

@@ -17,7 +17,7 @@ from reasan.sim import BatchedSim, make_sim
 from reasan.sim.actuator import joint_targets, smooth_action
 from reasan.sim.batched import PdJoints
 from reasan.tasks import rewards as R
-from reasan.tasks.commands import sample_velocity_commands, uniform
+from reasan.tasks.commands import next_range_fraction, sample_velocity_commands, scale_range, uniform
 from reasan.tasks.env import BatchedEnv
 
 ACTOR_OBS_LAYOUT = (
@@ -53,6 +53,24 @@ class CommandCfg:
     """Each component is kept with this probability, else zeroed."""
     resample_interval_s: tuple[float, float] = (4.0, 4.0)
     """Commands are resampled after U(a, b) seconds and at reset."""
+    standing_prob: float = 0.1
+    """A whole command is zero with this probability (beyond the per-component zeroing, which alone
+    leaves only 5 % standing): the policy must also learn to stand still without yaw drift."""
+
+
+@dataclass
+class CommandCurriculumCfg:
+    """Command ranges start at ``start_fraction`` of CommandCfg's and grow by ``step`` once the episodes
+    ending show tracking above ``threshold`` (of the term's maximum), separately for the linear and the
+    yaw-rate ranges; at most one step per ``cooldown_s`` of simulated time. The sharp exp(-4 e^2) tracking
+    kernels give almost no gradient 1 rad/s from the target, so a policy that starts with the full +-3 rad/s
+    range learns to ignore large yaw commands; growing the range keeps commands within reach."""
+
+    enabled: bool = True
+    start_fraction: float = 0.3
+    step: float = 0.1
+    threshold: float = 0.75
+    cooldown_s: float = 20.0
 
 
 @dataclass
@@ -128,6 +146,7 @@ class LocoEnvCfg:
     """CPU backend threads; 0 = all cores."""
     episode_length_s: float = 20.0
     commands: CommandCfg = field(default_factory=CommandCfg)
+    command_curriculum: CommandCurriculumCfg = field(default_factory=CommandCurriculumCfg)
     domain_rand: DomainRandCfg = field(default_factory=DomainRandCfg)
     noise: NoiseCfg = field(default_factory=NoiseCfg)
     rewards: RewardWeights = field(default_factory=RewardWeights)
@@ -189,6 +208,10 @@ class LocoEnv(BatchedEnv):
         self.levels = torch.zeros(n, dtype=torch.long, device=dev)
         self.spawn_xy = torch.zeros(n, 2, device=dev)
         self.gait_terms_on = False
+        cc = cfg.command_curriculum
+        self.lin_range_fraction = cc.start_fraction if cc.enabled else 1.0
+        self.yaw_range_fraction = cc.start_fraction if cc.enabled else 1.0
+        self._curriculum_wait_s = cc.cooldown_s
         self._randomize_robots()
         self._refresh_kinematics()
         self.reset()
@@ -350,7 +373,7 @@ class LocoEnv(BatchedEnv):
 
     # -- resets and events ---------------------------------------------------------------------------
     def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float]:
-        log = self._update_levels(env_ids)
+        log = self._update_levels(env_ids) | self._update_command_ranges(env_ids)
         self.reset_robots(env_ids, self._rand(-math.pi, math.pi, (int(env_ids.numel()),)))
         self._resample_commands(env_ids)
         self.push_time_left_s[env_ids] = self.cfg.domain_rand.push_interval_s
@@ -400,13 +423,41 @@ class LocoEnv(BatchedEnv):
         self.gait_terms_on = self.gait_terms_on or mean_level >= cur.gait_switch_mean_level
         return {"/curriculum/mean_level": mean_level, "/curriculum/gait_terms_on": float(self.gait_terms_on)}
 
+    def _update_command_ranges(self, env_ids: torch.Tensor) -> dict[str, float]:
+        """Grow the command ranges when the episodes ending now track well (CommandCurriculumCfg)."""
+        cc, w = self.cfg.command_curriculum, self.cfg.rewards
+        log = {"/curriculum/lin_range_fraction": self.lin_range_fraction,
+               "/curriculum/yaw_range_fraction": self.yaw_range_fraction}
+        if not cc.enabled or self._curriculum_wait_s > 0.0 or "track_lin_vel_xy_exp" not in self._episode_sums:
+            return log
+        episode_s = (self.episode_length_buf[env_ids].float() * self.step_dt).clamp(min=self.step_dt)
+        per_s = lambda name: float((self._episode_sums[name][env_ids] / episode_s).mean())  # noqa: E731
+        lin, yaw = self.lin_range_fraction, self.yaw_range_fraction
+        if w.track_lin_vel_xy_exp > 0.0:
+            self.lin_range_fraction = next_range_fraction(lin, per_s("track_lin_vel_xy_exp") / w.track_lin_vel_xy_exp,
+                                                          cc.step, cc.threshold)
+        if w.track_ang_vel_z_exp > 0.0:
+            self.yaw_range_fraction = next_range_fraction(yaw, per_s("track_ang_vel_z_exp") / w.track_ang_vel_z_exp,
+                                                          cc.step, cc.threshold)
+        if (lin, yaw) != (self.lin_range_fraction, self.yaw_range_fraction):
+            self._curriculum_wait_s = cc.cooldown_s
+        return log
+
+    def command_ranges(self) -> tuple[tuple[float, float], ...]:
+        """Current (v_x, v_y, w_z) sampling ranges: CommandCfg's, scaled by the curriculum."""
+        c = self.cfg.commands
+        return (scale_range(c.lin_vel_x_range_m_s, self.lin_range_fraction),
+                scale_range(c.lin_vel_y_range_m_s, self.lin_range_fraction),
+                scale_range(c.ang_vel_z_range_rad_s, self.yaw_range_fraction))
+
     def _resample_commands(self, env_ids: torch.Tensor) -> None:
         c = self.cfg.commands
-        ranges = (c.lin_vel_x_range_m_s, c.lin_vel_y_range_m_s, c.ang_vel_z_range_rad_s)
-        self.commands[env_ids] = sample_velocity_commands(int(env_ids.numel()), ranges, c.keep_prob, self.generator, self.device)
+        self.commands[env_ids] = sample_velocity_commands(int(env_ids.numel()), self.command_ranges(), c.keep_prob,
+                                                          self.generator, self.device, c.standing_prob)
         self.command_time_left_s[env_ids] = self._rand(*c.resample_interval_s, (int(env_ids.numel()),))
 
     def _step_events(self) -> None:
+        self._curriculum_wait_s -= self.step_dt
         self.command_time_left_s -= self.step_dt
         due = (self.command_time_left_s <= 0.0).nonzero(as_tuple=False).squeeze(-1)
         if due.numel() > 0:
@@ -450,7 +501,8 @@ class LocoEnv(BatchedEnv):
 
     # -- curriculum state for checkpoints ------------------------------------------------------------
     def state_dict(self) -> dict:
-        return {"levels": self.levels.cpu(), "gait_terms_on": self.gait_terms_on}
+        return {"levels": self.levels.cpu(), "gait_terms_on": self.gait_terms_on,
+                "lin_range_fraction": self.lin_range_fraction, "yaw_range_fraction": self.yaw_range_fraction}
 
     def load_state_dict(self, state: dict) -> None:
         """Levels carry over when the env count is unchanged; the gait switch always does."""
@@ -458,3 +510,6 @@ class LocoEnv(BatchedEnv):
         if levels is not None and levels.shape == self.levels.shape:
             self.levels.copy_(levels)
         self.gait_terms_on = bool(state.get("gait_terms_on", False))
+        # a checkpoint from before the command curriculum trained on the full ranges
+        self.lin_range_fraction = float(state.get("lin_range_fraction", 1.0))
+        self.yaw_range_fraction = float(state.get("yaw_range_fraction", 1.0))

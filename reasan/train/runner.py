@@ -79,6 +79,9 @@ class Trainer:
         if agent_cfg.ppo.num_mini_batches > env.num_envs:  # recurrent mini-batches are groups of whole envs
             raise ReasanError(f"agent.ppo.num_mini_batches={agent_cfg.ppo.num_mini_batches} needs at least that many "
                               f"envs, got {env.num_envs}; raise --num-envs or lower agent.ppo.num_mini_batches")
+        if str(device).startswith("cuda"):
+            torch.backends.cuda.matmul.allow_tf32 = agent_cfg.tf32
+            torch.backends.cudnn.allow_tf32 = agent_cfg.tf32
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints whole model reprs at construction
             self.runner = ReasanRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
         self.alg = self.runner.alg
@@ -138,6 +141,7 @@ class Trainer:
             for it in range(start, end):
                 t0 = time.time()
                 logs: dict[str, list[float]] = collections.defaultdict(list)
+                ended, ended_reward, ended_length = [], [], []
                 with torch.inference_mode():
                     for _ in range(steps):
                         actions = alg.act(obs)
@@ -146,14 +150,18 @@ class Trainer:
                         alg.process_env_step(obs, rew, dones, extras)
                         cur_reward += rew
                         cur_length += 1
-                        ended = dones.nonzero(as_tuple=False).squeeze(-1)
-                        if ended.numel():
-                            rewards_hist.extend(cur_reward[ended].tolist())
-                            lengths_hist.extend(cur_length[ended].tolist())
-                            cur_reward[ended] = 0.0
-                            cur_length[ended] = 0.0
+                        # episode returns stay on the device until the iteration ends: no host sync per step
+                        done = dones.bool()
+                        ended.append(done)
+                        ended_reward.append(cur_reward.clone())
+                        ended_length.append(cur_length.clone())
+                        cur_reward.masked_fill_(done, 0.0)
+                        cur_length.masked_fill_(done, 0.0)
                         for key, value in extras.get("log", {}).items():
-                            logs[key].append(float(value))
+                            logs[key].append(value)
+                    done = torch.stack(ended)
+                    rewards_hist.extend(torch.stack(ended_reward)[done].tolist())
+                    lengths_hist.extend(torch.stack(ended_length)[done].tolist())
                     collect_s = time.time() - t0
                     alg.compute_returns(obs)
                 losses, stats = alg.update()
@@ -204,7 +212,7 @@ class Trainer:
     def _log(self, writer, it, logs, losses, stats, rewards_hist, lengths_hist, batch, iter_s, collect_s, end, started,
              max_minutes, verbose):
         for key, values in logs.items():
-            writer.add_scalar(key.lstrip("/"), sum(values) / len(values), it)
+            writer.add_scalar(key.lstrip("/"), sum(float(v) for v in values) / len(values), it)
         for key, value in losses.items():
             writer.add_scalar(f"Loss/{key}", value, it)
         for key, value in stats.items():

@@ -1,9 +1,10 @@
-"""The warp backend (here on warp's CPU device) agrees with the cpu backend over 1 s of walking."""
+"""The warp backend (on CUDA where present, else on warp's CPU device) agrees with the cpu backend over 1 s of walking."""
 
 import pytest
 import torch
 
 pytest.importorskip("mujoco_warp")
+import warp as wp  # noqa: E402
 
 from reasan.tasks.loco import LocoEnv, LocoEnvCfg  # noqa: E402
 
@@ -12,8 +13,15 @@ BASE_POS_TOL_M = 1e-4
 JOINT_TOL_RAD = 1e-3
 
 
+WARP_DEVICE = "cuda" if torch.cuda.is_available() else "cpu"
+if WARP_DEVICE == "cpu":
+    wp.init()
+    if not wp.is_cpu_available():
+        pytest.skip("this warp install has neither CUDA nor its CPU runtime", allow_module_level=True)
+
+
 def _env(backend: str) -> LocoEnv:
-    cfg = LocoEnvCfg(num_envs=2, backend=backend, sim_device="cpu", seed=3)
+    cfg = LocoEnvCfg(num_envs=2, backend=backend, sim_device=WARP_DEVICE if backend == "warp" else "cpu", seed=3)
     cfg.domain_rand.enabled = False
     cfg.noise.enabled = False
     return LocoEnv(cfg)
@@ -21,6 +29,7 @@ def _env(backend: str) -> LocoEnv:
 
 def test_cpu_and_warp_agree_for_one_second():
     cpu, warp = _env("cpu"), _env("warp")
+    assert warp.sim.device.type == WARP_DEVICE
     warp.sim.qpos[:] = cpu.sim.qpos.to(warp.sim.qpos)
     warp.sim.qvel[:] = 0.0
     warp.sim.forward()
@@ -28,19 +37,19 @@ def test_cpu_and_warp_agree_for_one_second():
     actions = [0.5 * torch.randn(2, 12, generator=gen) for _ in range(50)]  # 50 policy steps = 1 s
     for a in actions:
         cpu.step(a)
-        warp.step(a)
+        warp.step(a.to(warp.device))
         assert not warp.episode_length_buf.eq(0).any(), "no episode may end in this rollout"
-    q_cpu, q_warp = cpu.sim.qpos.double(), warp.sim.qpos.double()
+    q_cpu, q_warp = cpu.sim.qpos.double(), warp.sim.qpos.cpu().double()
     moved = torch.linalg.vector_norm(q_cpu[:, :2], dim=1)
     assert (moved > 1e-3).all(), "the robots must actually move for the comparison to mean anything"
     assert (q_cpu[:, :3] - q_warp[:, :3]).abs().max() < BASE_POS_TOL_M
     assert (q_cpu[:, 7:] - q_warp[:, 7:]).abs().max() < JOINT_TOL_RAD
-    assert torch.allclose(cpu.sim.applied_torque.float(), warp.sim.applied_torque, atol=1e-2)
-    assert torch.allclose(cpu.sim.contact_force_max_n.float(), warp.sim.contact_force_max_n, atol=0.5)
+    assert torch.allclose(cpu.sim.applied_torque.float(), warp.sim.applied_torque.cpu(), atol=1e-2)
+    assert torch.allclose(cpu.sim.contact_force_max_n.float(), warp.sim.contact_force_max_n.cpu(), atol=0.5)
 
 
 def test_warp_reports_nonfinite_worlds():
     warp = _env("warp")
     warp.sim.qvel[1, 0] = float("nan")
-    unstable = warp.sim.step(warp.default_joint_pos.expand(2, -1).clone(), 4, 3)
+    unstable = warp.sim.step(warp.default_joint_pos.expand(2, -1).clone(), 4, 3).cpu()
     assert bool(unstable[1]) and not bool(unstable[0])

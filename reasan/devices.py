@@ -1,0 +1,53 @@
+"""Device names: one place that turns a user's device (``cuda``, ``cuda:1``, a ``torch.device``) into the
+indexed torch device and the warp device string that the kernels launch on."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import torch
+
+from reasan.errors import ReasanError
+
+
+def torch_device(device: str | torch.device) -> torch.device:
+    """The indexed torch device: ``cuda`` becomes ``cuda:<current>``; a bad name is a one-line error."""
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as err:
+        raise ReasanError(f"unknown device {str(device)!r} ({err}); use cpu, cuda or cuda:<index>") from None
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ReasanError(f"device {str(device)!r} asked for, but torch sees no CUDA device; use --device cpu")
+        index = torch.cuda.current_device() if dev.index is None else dev.index
+        if index >= torch.cuda.device_count():
+            raise ReasanError(f"device {str(device)!r}: only {torch.cuda.device_count()} CUDA device(s) here")
+        return torch.device("cuda", index)
+    if dev.type != "cpu":
+        raise ReasanError(f"device {str(device)!r} is not supported; use cpu, cuda or cuda:<index>")
+    return dev
+
+
+def warp_device(device: str | torch.device) -> str:
+    """The warp device string (``cpu`` or ``cuda:<index>``) of a torch device; warp's own
+    ``device_from_torch`` rejects a CUDA device without an index."""
+    dev = torch_device(device)
+    return "cpu" if dev.type == "cpu" else f"cuda:{dev.index}"
+
+
+def require_warp_backend(device: str | torch.device) -> torch.device:
+    """Check everything ``--backend warp`` needs before any work: one line naming what is missing."""
+    missing = [pkg for pkg, module in (("warp-lang==1.20.1", "warp"), ("mujoco-warp==4.0.0", "mujoco_warp"))
+               if importlib.util.find_spec(module) is None]
+    if missing:
+        raise ReasanError(f"--backend warp needs {' and '.join(p.split('==')[0] for p in missing)}: "
+                          f"pip install {' '.join(missing)}; or use --backend cpu")
+    dev = torch_device(device)
+    if dev.type == "cpu":
+        import warp as wp
+
+        wp.init()
+        if not wp.is_cpu_available():
+            raise ReasanError("--backend warp on cpu needs warp's CPU runtime (warp-clang), which this warp install "
+                              "lacks; use --backend cpu or a CUDA device")
+    return dev
