@@ -42,6 +42,8 @@ def require_warp_backend(device: str | torch.device) -> torch.device:
     if missing:
         raise ReasanError(f"--backend warp needs {' and '.join(p.split('==')[0] for p in missing)}: "
                           f"pip install {' '.join(missing)}; or use --backend cpu")
+    if str(device).startswith("cuda") and not torch.cuda.is_available():
+        raise ReasanError(f"--backend warp on {device} but torch sees no CUDA device; use --backend cpu")
     dev = torch_device(device)
     if dev.type == "cpu":
         import warp as wp

@@ -19,7 +19,8 @@ from reasan.devices import torch_device
 from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg, agent_cfg_type
 from reasan.tasks.registry import TASKS, get_task
-from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
+from reasan.sim.batched import BACKENDS
+from reasan.train.checkpoint import checkpoints_in, latest_checkpoint, load_checkpoint
 
 
 @dataclasses.dataclass
@@ -36,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default=None, help="torch device of the learner (default: cuda if available, else cpu)")
     p.add_argument("--backend", default=None, help="simulation backend: cpu (default without CUDA)")
     p.add_argument("--num-envs", type=int, default=None)
-    p.add_argument("--max-iterations", type=int, default=None)
+    p.add_argument("--max-iterations", type=int, default=None,
+                   help="iterations to run (with --resume: this many more than the checkpoint's)")
     p.add_argument("--minutes", type=float, default=None, help="stop after this much wall-clock time (checkpoint saved)")
     p.add_argument("--resume", type=Path, default=None, help="run folder or checkpoint to continue from")
     p.add_argument("--seed", type=int, default=None)
@@ -82,6 +84,75 @@ def resolve_cfg(args) -> tuple[TrainCfg, Path | None]:
             raise ReasanError(f"{flag} does not apply to task {task.name!r}")
         setattr(cfg.env, key, value)
     return cfg, resume_path
+
+
+def validate(cfg: TrainCfg, args) -> None:
+    """Numbers that would fail deep inside training, checked before any work."""
+    agent, ppo = cfg.agent, cfg.agent.ppo
+    checks = (
+        ("--num-envs / env.num_envs", cfg.env.num_envs, 1),
+        ("--max-iterations / agent.max_iterations", agent.max_iterations, 1),
+        ("agent.save_interval", agent.save_interval, 1),
+        ("agent.num_steps_per_env", agent.num_steps_per_env, 1),
+        ("agent.ppo.num_learning_epochs", ppo.num_learning_epochs, 1),
+        ("agent.ppo.num_mini_batches", ppo.num_mini_batches, 1),
+    )
+    for name, value, low in checks:
+        if value < low:
+            raise ReasanError(f"{name} must be at least {low}, got {value}")
+    if not ppo.learning_rate > 0.0:
+        raise ReasanError(f"agent.ppo.learning_rate must be positive, got {ppo.learning_rate}")
+    if args.minutes is not None and not args.minutes > 0.0:
+        raise ReasanError(f"--minutes must be positive, got {args.minutes}")
+    backend = getattr(cfg.env, "backend", None)
+    if backend is not None and backend not in BACKENDS:
+        raise ReasanError(f"unknown --backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
+
+
+def choose_run_dir(args, task_name: str, resume_path: Path | None) -> Path:
+    """The run folder; one that already holds checkpoints is continued only with --resume, never overwritten."""
+    if args.run_dir is not None:
+        run_dir = args.run_dir
+    elif resume_path is not None and args.resume.is_dir():
+        run_dir = args.resume
+    else:
+        run_dir = Path("runs") / f"{task_name}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    existing = checkpoints_in(run_dir) if run_dir.is_dir() else []
+    resuming_here = resume_path is not None and run_dir.resolve() in (resume_path.resolve().parent, Path(args.resume).resolve())
+    if existing and not resuming_here:
+        raise ReasanError(f"run folder {str(run_dir)!r} already holds checkpoints ({existing[-1].name}); "
+                          f"continue it with --resume {run_dir} or choose another --run-dir")
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ReasanError(f"--run-dir {str(run_dir)!r} is a file; give a folder")
+    return run_dir
+
+
+def write_run_config(run_dir: Path, cfg: TrainCfg, argv: list[str], device: str) -> None:
+    """config.json in the run folder: resolved config, command line, git revision, package versions."""
+    import importlib.metadata as md
+    import json
+
+    def version(pkg: str) -> str | None:
+        try:
+            return md.version(pkg)
+        except md.PackageNotFoundError:
+            return None
+
+    try:
+        root = Path(__file__).resolve().parents[2]
+        git = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        revision = git.stdout.strip() or None
+        dirty = bool(subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                    capture_output=True, text=True, timeout=10).stdout.strip()) if revision else None
+    except (OSError, subprocess.SubprocessError):
+        revision, dirty = None, None
+    info = {"command": ["reasan-train", *argv], "device": device, "started": datetime.datetime.now().isoformat(timespec="seconds"),
+            "git_revision": revision, "git_dirty": dirty,
+            "versions": {p: version(p) for p in ("reasan", "torch", "rsl-rl-lib", "mujoco", "mujoco-warp", "warp-lang")},
+            "env": config.to_dict(cfg.env), "agent": config.to_dict(cfg.agent)}
+    run_dir.mkdir(parents=True, exist_ok=True)
+    name = "config.json" if not (run_dir / "config.json").exists() else f"config-{datetime.datetime.now():%Y%m%d-%H%M%S}.json"
+    (run_dir / name).write_text(json.dumps(info, indent=2) + "\n")
 
 
 def launch_multi_gpu(gpus: int, argv: list[str]) -> None:
@@ -151,6 +222,7 @@ def main(argv=None) -> None:
     if args.gpus > 1:
         return launch_multi_gpu(args.gpus, argv)
     cfg, resume_path = resolve_cfg(args)
+    validate(cfg, args)
     device = str(torch_device(args.device or ("cuda" if torch.cuda.is_available() else "cpu")))
     rank, local_rank = int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0"))
     if int(os.getenv("WORLD_SIZE", "1")) > 1:  # one process per GPU (torchrun); seeds differ per rank
@@ -159,16 +231,13 @@ def main(argv=None) -> None:
             cfg.env.sim_device = device
         cfg.env.seed += rank
     torch.manual_seed(cfg.env.seed)
-    if args.run_dir is not None:
-        run_dir = args.run_dir
-    elif resume_path is not None and args.resume.is_dir():
-        run_dir = args.resume
-    else:
-        run_dir = Path("runs") / f"{task.name}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    run_dir = choose_run_dir(args, task.name, resume_path)
     env = task.make_env(cfg.env)
     from reasan.train.runner import Trainer
 
     trainer = Trainer(task, cfg.env, cfg.agent, env, run_dir, device=device, resume=resume_path)
+    if rank == 0:
+        write_run_config(run_dir, cfg, argv, device)
     if rank == 0:
         print(f"training {task.name} with {env.num_envs} envs per process on {env.sim.backend} physics, learner on "
               f"{device}, {trainer.world_size} process(es); logs and checkpoints in {run_dir}")
@@ -176,7 +245,11 @@ def main(argv=None) -> None:
     try:
         trainer.train(cfg.agent.max_iterations, max_minutes=args.minutes)
     except KeyboardInterrupt:
-        print("interrupted; the last completed iteration was saved", file=sys.stderr)
+        if trainer.last_saved is not None:
+            it, path = trainer.last_saved
+            print(f"interrupted; saved {path} (after {it + 1} iterations)", file=sys.stderr)
+        else:
+            print("interrupted before the first iteration completed; nothing was saved", file=sys.stderr)
         sys.exit(130)
     finally:
         signal.signal(signal.SIGTERM, previous)

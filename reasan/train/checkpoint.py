@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
+import signal
+import threading
 from pathlib import Path
 
 import torch
@@ -13,18 +16,49 @@ from reasan.errors import ReasanError
 _CKPT = re.compile(r"model_(\d+)\.pt$")
 
 
+@contextlib.contextmanager
+def deferred_interrupts():
+    """Hold SIGINT and SIGTERM until the block is done, then deliver the first one that came: a second
+    Ctrl-C during the final save must not leave the run without its last checkpoint."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: received.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if received:
+            handler = previous[received[0]]
+            if callable(handler):
+                handler(received[0], None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(received[0])
+
+
 def save_atomic(obj: dict, path: Path) -> None:
-    """torch.save to a temporary file in the same folder, fsync, then rename over ``path``."""
+    """torch.save to a temporary file in the same folder, fsync, then rename over ``path``; interrupts
+    wait until the rename is done."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    try:
-        with open(tmp, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with deferred_interrupts():
+        try:
+            with open(tmp, "wb") as f:
+                torch.save(obj, f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+
+def checkpoints_in(run: Path) -> list[Path]:
+    """The model_<it>.pt files of a run folder, lowest iteration first."""
+    found = [(int(m.group(1)), p) for p in Path(run).glob("model_*.pt") if (m := _CKPT.search(p.name))]
+    return [p for _, p in sorted(found)]
 
 
 def latest_checkpoint(run: Path) -> Path:
@@ -34,10 +68,10 @@ def latest_checkpoint(run: Path) -> Path:
         return run
     if not run.is_dir():
         raise ReasanError(f"checkpoint or run folder {str(run)!r} does not exist; pass a run folder from runs/ or a .pt file")
-    found = [(int(m.group(1)), p) for p in run.glob("model_*.pt") if (m := _CKPT.search(p.name))]
+    found = checkpoints_in(run)
     if not found:
         raise ReasanError(f"no model_<iteration>.pt in {str(run)!r}; train first with reasan-train or pass the checkpoint file")
-    return max(found)[1]
+    return found[-1]
 
 
 def load_checkpoint(path: Path, map_location="cpu") -> dict:

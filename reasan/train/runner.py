@@ -90,6 +90,8 @@ class Trainer:
         """Only rank 0 logs and writes checkpoints; every rank steps its own envs."""
         self.infos = checkpoint_infos(task, env_cfg, agent_cfg, env)
         self.start_iteration = 0
+        self.last_saved: tuple[int, Path] | None = None
+        """(iteration, path) of the last checkpoint this trainer wrote."""
         self.total_env_steps = 0
         self.train_seconds = 0.0
         if resume is not None:
@@ -118,6 +120,7 @@ class Trainer:
         saved["infos"] = infos
         path = self.run_dir / f"model_{iteration}.pt"
         save_atomic(saved, path)
+        self.last_saved = (iteration, path)
         return path
 
     def train(self, num_iterations: int, max_minutes: float | None = None, verbose: bool = True) -> Path:
