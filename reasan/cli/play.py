@@ -48,7 +48,8 @@ def print_benchmark(summary: dict) -> None:
         print(f"{name:<18}{row['segments']:>9}{row['lin_error_m_s']:>13.3f}{row['yaw_error_rad_s']:>15.3f}"
               f"{'ok' if row['pass'] else 'MISS':>6}")
     print(f"falls: {summary['falls_percent']:.1f} % of {summary['episodes']} episodes of {summary['episode_s']:g} s "
-          f"(randomised dynamics, pushes and sensor noise on)")
+          f"(randomised dynamics, pushes and sensor noise on){'' if summary['falls_pass'] else '  MISS (bar < 1 %)'}")
+    print(f"benchmark: {'pass' if summary['pass'] else 'fail'}")
 
 
 def render_scene_png(name: str, path: Path, seed: int) -> None:

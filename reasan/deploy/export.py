@@ -4,6 +4,7 @@ c_out), shield and nav (proprio_obs, ray_obs, h_in, c_in -> actions, h_out, c_ou
 from __future__ import annotations
 
 import json
+import shutil
 import warnings
 from pathlib import Path
 
@@ -13,6 +14,7 @@ import onnxruntime as ort
 import torch
 
 from reasan.deploy.metadata import METADATA_KEY, ROBOT_METADATA
+from reasan.deploy.model_folder import SUMMARY_FILE, check_replaceable, staging_folder, swap_in
 from reasan.deploy.policy import STATE_INPUTS, build_actor
 from reasan.errors import ReasanError
 from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
@@ -59,9 +61,11 @@ def rollout_parity(actor, onnx_path: Path, steps: int = 50, batch: int = 4, seed
     return worst
 
 
-def export_run(run: Path, out_dir: Path) -> dict:
+def export_run(run: Path, out_dir: Path, force: bool = False) -> dict:
     """Export a run's latest (or given) checkpoint to ``out_dir``: policy.onnx, policy.pt (actor weights
-    without optimizer state) and export.json; raise if ONNX and torch disagree."""
+    without optimizer state) and export.json, written beside it, parity-checked and then swapped in whole
+    (reasan.deploy.model_folder); raise if ONNX and torch disagree. The summary lists the files
+    ``replaced`` and ``dropped`` (those of the old folder that described the old model)."""
     ckpt_path = latest_checkpoint(run)
     ckpt = load_checkpoint(ckpt_path)
     infos = ckpt["infos"]
@@ -74,7 +78,7 @@ def export_run(run: Path, out_dir: Path) -> dict:
     obs_dim = sum(int(x.shape[-1]) for name, x in zip(wrapper.input_names, wrapper.get_dummy_inputs())
                   if name not in STATE_INPUTS)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    check_replaceable(out_dir, family, infos["task"], force)
     metadata = {
         "task": infos["task"], "family": family, "iteration": int(ckpt["iter"]),
         "total_env_steps": int(infos.get("total_env_steps", 0)), "train_seconds": float(infos.get("train_seconds", 0.0)),
@@ -82,14 +86,21 @@ def export_run(run: Path, out_dir: Path) -> dict:
         "rnn_hidden_dim": int(infos["agent_cfg"]["model"]["rnn_hidden_dim"]),
         **family_metadata,
     }
-    onnx_path = out_dir / "policy.onnx"
-    export_onnx(actor, onnx_path, metadata)
-    error = rollout_parity(actor, onnx_path)
-    if error > PARITY_TOLERANCE:
-        raise ReasanError(f"ONNX and torch differ by {error:.2e} > {PARITY_TOLERANCE:g} over a 50-step rollout; export rejected")
-    weights = {"actor_state_dict": actor.state_dict(), "iter": int(ckpt["iter"]),
-               "infos": {k: v for k, v in infos.items() if k != "env_state"}}
-    torch.save(weights, out_dir / "policy.pt")
-    summary = {"checkpoint": str(ckpt_path), "parity_max_abs_error": error, **metadata}
-    (out_dir / "export.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return summary
+    staged = staging_folder(out_dir)
+    try:
+        onnx_path = staged / "policy.onnx"
+        export_onnx(actor, onnx_path, metadata)
+        error = rollout_parity(actor, onnx_path)
+        if error > PARITY_TOLERANCE:
+            raise ReasanError(f"ONNX and torch differ by {error:.2e} > {PARITY_TOLERANCE:g} over a 50-step rollout; "
+                              f"export rejected, {str(out_dir)!r} left as it was")
+        weights = {"actor_state_dict": actor.state_dict(), "iter": int(ckpt["iter"]),
+                   "infos": {k: v for k, v in infos.items() if k != "env_state"}}
+        torch.save(weights, staged / "policy.pt")
+        summary = {"checkpoint": str(ckpt_path), "parity_max_abs_error": error, **metadata}
+        (staged / SUMMARY_FILE).write_text(json.dumps(summary, indent=2) + "\n")
+        replaced = sorted(p.name for p in staged.iterdir() if (out_dir / p.name).exists())
+        dropped = swap_in(staged, out_dir)
+    finally:
+        shutil.rmtree(staged, ignore_errors=True)
+    return {**summary, "replaced": replaced, "dropped": dropped}

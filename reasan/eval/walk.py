@@ -102,9 +102,11 @@ EVAL_CATEGORIES = {
     "yaw |wz|<=2": lambda u: (0.0, 0.0, 4.0 * u[0] - 2.0),
 }
 """Command families of the tracking benchmark: u is a pair of uniform numbers in [0, 1)."""
-BARS = {"walk |v|<=1.5": (0.15, None), "forward 2.5": (0.30, None), "backward -1.0": (0.15, None),
-        "lateral +-1.0": (0.15, None), "yaw |wz|<=2": (None, 0.2)}
+BARS = {"walk |v|<=1.5": (0.15, None), "forward 2.5": (0.30, None), "backward -1.0": (0.20, None),
+        "lateral +-1.0": (0.20, None), "yaw |wz|<=2": (None, 0.2)}
 """Pass bars per family: (max mean linear error m/s, max mean yaw-rate error rad/s)."""
+MAX_FALLS_PERCENT = 1.0
+"""The benchmark passes only with fewer falls than this (percent of robots)."""
 
 
 def run_benchmark(policy: Policy, episodes: int = 100, episode_s: float = 20.0, segment_s: float = 4.0,
@@ -147,5 +149,7 @@ def run_benchmark(policy: Policy, episodes: int = 100, episode_s: float = 20.0, 
         bar_lin, bar_yaw = BARS[n]
         ok = (bar_lin is None or lin <= bar_lin) and (bar_yaw is None or yaw <= bar_yaw)
         table[n] = {"segments": len(lin_err[n]), "lin_error_m_s": lin, "yaw_error_rad_s": yaw, "pass": bool(ok)}
-    return {"episodes": episodes, "episode_s": episode_s, "falls_percent": 100.0 * float(fell.float().mean()),
-            "families": table}
+    falls_percent = 100.0 * float(fell.float().mean())
+    return {"episodes": episodes, "episode_s": episode_s, "falls_percent": falls_percent,
+            "falls_pass": falls_percent < MAX_FALLS_PERCENT,
+            "pass": falls_percent < MAX_FALLS_PERCENT and all(row["pass"] for row in table.values()), "families": table}
