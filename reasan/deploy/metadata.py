@@ -10,10 +10,9 @@ import hashlib
 import json
 from pathlib import Path
 
+from reasan.artifacts import METADATA_KEY
 from reasan.errors import ReasanError
 from reasan.robots.go2 import go2
-
-METADATA_KEY = "reasan"
 
 NUM_RAYS = 180
 RAY_CLIP_M = 3.0
@@ -153,10 +152,9 @@ def _provenance(file: Path) -> tuple[str | None, int | None]:
     """(task, iteration) recorded in an exported ONNX file or a checkpoint / policy.pt."""
     try:
         if file.suffix == ".onnx":
-            import onnx
+            from reasan.artifacts import onnx_metadata
 
-            props = {p.key: p.value for p in onnx.load(str(file), load_external_data=False).metadata_props}
-            meta = json.loads(props[METADATA_KEY])
+            meta = onnx_metadata(file)
             return meta.get("task"), meta.get("iteration")
         import torch
 

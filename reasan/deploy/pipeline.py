@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
+from reasan.artifacts import onnx_session
 from reasan.deploy.metadata import (
     METADATA_KEY, NAV_PROPRIO_LAYOUT, NUM_RAYS, SHIELD_PROPRIO_LAYOUT, sha256_file,
 )
@@ -154,7 +155,7 @@ class _Estimator:
         options.intra_op_num_threads = num_threads
         options.inter_op_num_threads = 1
         self.path = path
-        self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        self.session = onnx_session(path, options)
         meta = self.session.get_modelmeta().custom_metadata_map
         self.metadata = json.loads(meta[METADATA_KEY]) if METADATA_KEY in meta else {}
         family = self.metadata.get("family")

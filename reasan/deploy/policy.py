@@ -15,6 +15,7 @@ import torch
 from rsl_rl.models import RNNModel
 from tensordict import TensorDict
 
+from reasan.artifacts import onnx_session
 from reasan.deploy.metadata import METADATA_KEY
 from reasan.errors import ReasanError
 from reasan.policies.agent import RayAgentCfg, agent_cfg_type
@@ -148,7 +149,7 @@ class OnnxPolicy(Policy):
         options.intra_op_num_threads = num_threads
         options.inter_op_num_threads = 1
         self.path = Path(path)
-        self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        self.session = onnx_session(path, options)
         meta = self.session.get_modelmeta().custom_metadata_map
         if METADATA_KEY not in meta:
             raise ReasanError(f"{str(path)!r} has no reasan metadata; export it with reasan-export")

@@ -116,10 +116,9 @@ def check_loco_layout(loco_model: Path) -> None:
     onnx_path = Path(loco_model) / "policy.onnx" if Path(loco_model).is_dir() else Path(loco_model)
     if onnx_path.suffix != ".onnx" or not onnx_path.is_file():
         return  # a checkpoint: its family and observation size are checked when it loads
-    import onnx
+    from reasan.artifacts import onnx_metadata
 
-    props = {p.key: p.value for p in onnx.load(str(onnx_path), load_external_data=False).metadata_props}
-    meta = json.loads(props.get("reasan", "{}"))
+    meta = onnx_metadata(onnx_path)
     ours = loco_metadata()
     for key in ("joint_names", "obs_layout"):
         if key in meta and meta[key] != ours[key]:

@@ -184,10 +184,9 @@ class ShieldLineageWarning(UserWarning):
 
 
 def _onnx_metadata(path: Path) -> dict:
-    import onnx
+    from reasan.artifacts import onnx_metadata
 
-    props = {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
-    return json.loads(props.get("reasan", "{}"))
+    return onnx_metadata(path)
 
 
 def _recorded_loco(shield: Path) -> dict | None:
