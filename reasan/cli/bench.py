@@ -4,7 +4,6 @@ training) and of the shield task in both fidelities; ray-casting ms per call; de
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
@@ -15,8 +14,10 @@ from pathlib import Path
 import torch
 
 from reasan.cli import user_errors
+from reasan.cli.outputs import add_version, check_output, check_positive, write_json
 from reasan.devices import torch_device
 from reasan.errors import ReasanError
+from reasan.sim.batched import BACKENDS
 
 TARGETS = ("sim", "shield", "raycast", "pipeline")
 
@@ -295,16 +296,24 @@ def main(argv=None) -> None:
     p.add_argument("--warmup", type=int, default=50, help="pipeline: untimed ticks first")
     p.add_argument("--cpu", type=int, default=None, help="pipeline: core to pin to (default: the last allowed one)")
     p.add_argument("--out", type=Path, default=None, help="pipeline: also write the figures to this JSON file")
+    add_version(p)
     args = p.parse_args(argv)
     if args.target not in TARGETS:
         raise ReasanError(f"unknown benchmark {args.target!r}; valid: {', '.join(TARGETS)}")
+    check_output(args.out, ".json", "--out")
+    check_positive(steps=args.steps, train_iterations=args.train_iterations)
+    for flag, counts in (("--num-envs", args.num_envs), ("--num-worlds", args.num_worlds or [])):
+        if any(n < 1 for n in counts):
+            raise ReasanError(f"{flag} counts must be at least 1, got {counts}")
+    if args.backend is not None and args.backend not in BACKENDS:
+        raise ReasanError(f"unknown --backend {args.backend!r}; valid backends: {', '.join(BACKENDS)}")
     if args.target == "pipeline":
         if args.ticks < 1 or args.warmup < 0:
             raise ReasanError("--ticks must be at least 1 and --warmup at least 0")
         r = bench_pipeline(args.models_dir, args.ticks, args.warmup, args.cpu)
         print_pipeline(r)
         if args.out is not None:
-            args.out.write_text(json.dumps(r, indent=2) + "\n")
+            write_json(args.out, r)
             print(f"wrote {args.out}")
         return
     device = str(torch_device(args.device or ("cuda" if torch.cuda.is_available() else "cpu")))

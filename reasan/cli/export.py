@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from reasan.cli import user_errors
+from reasan.cli.outputs import add_version
 
 
 @user_errors
@@ -14,6 +15,7 @@ def main(argv=None) -> None:
     p.add_argument("run", type=Path, help="run folder (latest checkpoint) or a model_<it>.pt file")
     p.add_argument("--out", type=Path, required=True, help="output folder, e.g. exported/loco")
     p.add_argument("--force", action="store_true", help="replace a folder that holds a model of another task")
+    add_version(p)
     args = p.parse_args(argv)
     from reasan.deploy.export import export_run
 

@@ -7,11 +7,11 @@ navigation scenarios scasparse, scadense, maze, dymaze, hold, multirobot (reasan
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 from reasan.cli import user_errors
+from reasan.cli.outputs import add_version, check_output, check_positive, model_record, write_json
 from reasan.robots.go2 import go2
 from reasan.errors import ReasanError
 from reasan.paths import MODELS_DIR
@@ -69,6 +69,7 @@ def run_shield_scenarios(args) -> dict:
     loco = args.loco or MODELS_DIR / "loco"
     shield_eval.check_loco(loco)
     shield = shield_eval.load_shield(args.shield or MODELS_DIR / "shield", batch=args.episodes)
+    args.loco, args.shield = loco, args.shield or MODELS_DIR / "shield"  # recorded in --out
     bench = shield_eval.ShieldBenchCfg(episodes=args.episodes, seeds=tuple(range(args.seed, args.seed + args.seeds)),
                                        loco_model=str(loco))
     policies = {shield_eval.REA: shield, shield_eval.PASS_THROUGH: shield_eval.PassThrough(args.episodes)}
@@ -185,14 +186,19 @@ def main(argv=None) -> None:
     p.add_argument("--plot", type=Path, default=None, help="navigation scenarios: PNG of world 0 (top-down with rays "
                                                             "and commands, commands before/after the shield over time)")
     p.add_argument("--results-md", type=Path, default=None, help="paper: the markdown to write (default "
+                                                                  "paper-results.md here; the repository's table is "
                                                                   "docs/results.md)")
     p.add_argument("--video", type=Path, default=None, help="write an mp4 of the run (walk tour; shield scenarios: "
                                                              "world 0 of the shield's first seed, each part; navigation "
                                                              "scenarios: world 0 of the first system's first seed)")
     p.add_argument("--out", type=Path, default=None, help="write the results as JSON")
+    add_version(p)
     args = p.parse_args(argv)
     args.seeds_given = args.seeds is not None
     args.seeds = 1 if args.seeds is None else args.seeds
+    check_positive(episodes=args.episodes, seeds=args.seeds, robots=args.robots, episode_s=args.episode_s)
+    for flag, suffix in (("out", ".json"), ("plot", ".png"), ("video", ".mp4"), ("results_md", ".md"), ("render", ".png")):
+        check_output(getattr(args, flag), suffix, "--" + flag.replace("_", "-"))
     if args.scene is not None:
         return render_scene_png(args.scene, args.render or Path(f"{args.scene}.png"), args.seed)
     if args.scenario is None:
@@ -208,8 +214,7 @@ def main(argv=None) -> None:
         else:
             summary = run_nav_scenario(args)
         if args.out is not None:
-            args.out.write_text(json.dumps(summary, indent=2) + "\n")
-            print(f"results (JSON): {args.out}")
+            write_results(args, summary, _model_paths(args))
         return None
     from reasan.deploy.policy import load_policy
     from reasan.eval import walk
@@ -237,7 +242,16 @@ def main(argv=None) -> None:
         if recorder is not None:
             print(f"video: {args.video}")
     if args.out is not None:
-        args.out.write_text(json.dumps(summary, indent=2) + "\n")
+        write_results(args, summary, {"loco": path})
+
+
+def write_results(args, summary: dict, models: dict) -> None:
+    """--out: strict JSON with the run's seeds and the models (path and sha256) it used."""
+    run = {"scenario": args.scenario, "seed": args.seed, "seeds": args.seeds, "episodes": args.episodes,
+           "models_dir": str(args.models_dir or MODELS_DIR),
+           "models": {k: model_record(v) for k, v in models.items() if v is not None}}
+    write_json(args.out, {**summary, "run": run})
+    print(f"results (JSON): {args.out}")
 
 
 if __name__ == "__main__":

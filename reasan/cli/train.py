@@ -15,6 +15,7 @@ import torch
 
 from reasan import config
 from reasan.cli import user_errors
+from reasan.cli.outputs import add_version, check_output, check_positive
 from reasan.devices import torch_device
 from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg, agent_cfg_type
@@ -53,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loco", type=Path, default=None, help="shield/nav: the frozen loco model (default models/loco)")
     p.add_argument("--shield", type=Path, default=None, help="nav: the frozen shield model (default models/shield)")
     p.add_argument("--list-keys", action="store_true", help="print every --set key with its default and exit")
+    add_version(p)
     return p
 
 
@@ -183,18 +185,25 @@ def fit_response_main(argv: list[str]) -> None:
 
     p = argparse.ArgumentParser(prog="reasan-train fit-response", description=fit_response_main.__doc__)
     p.add_argument("--loco", type=Path, default=Path("models/loco"), help="loco model folder, checkpoint or run")
-    p.add_argument("--out", type=Path, default=None, help="JSON to write (default <loco folder>/response.json)")
+    p.add_argument("--out", type=Path, default=None, help="JSON to write (default <loco folder>/response.json, only "
+                   "where none exists yet; give --out to replace one)")
     p.add_argument("--repeats", type=int, default=4, help="worlds per commanded value")
     p.add_argument("--seed", type=int, default=0)
+    add_version(p)
     args = p.parse_args(argv)
+    check_positive(repeats=args.repeats)
     out = args.out or (args.loco if args.loco.is_dir() else args.loco.parent) / "response.json"
+    if args.out is None and out.exists():
+        raise ReasanError(f"{str(out)!r} exists; pass --out {out} to replace it (or another path to keep it)")
+    check_output(out, ".json", "--out")
+    replaced = out.exists()
     model = fit_response(args.loco, repeats=args.repeats, seed=args.seed)
     model.save(out)
     names = ("v_x", "v_y", "w_z")
     for k, name in enumerate(names):
         print(f"{name}: rate {model.rate[k]:.3f}/step, noise {model.noise_std[k]:.3f}, steady state at the limits "
               f"{model.steady_state[k][0]:+.2f} .. {model.steady_state[k][-1]:+.2f}")
-    print(f"wrote {out}")
+    print(f"{'replaced' if replaced else 'wrote'} {out}")
 
 
 SUBCOMMANDS = {"fit-response": fit_response_main}
@@ -209,6 +218,12 @@ def main(argv=None) -> None:
         from reasan.estimator.cli import estimator_main
 
         return estimator_main(argv[1:])
+    if argv and argv[0] == "--list":
+        for name, spec in TASKS.items():
+            print(f"{name:<14} {spec.description}")
+        print(f"{'fit-response':<14} fit the kinematic fidelity's velocity response of a loco model")
+        print(f"{'estimator':<14} collect LiDAR data (--collect) or train the exteroceptive estimator")
+        return
     args = build_parser().parse_args(argv)
     task = get_task(args.task)
     if args.list_keys:

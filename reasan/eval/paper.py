@@ -1,5 +1,5 @@
 """``reasan-play paper``: the paper's Table I (modular ablations in ScaSparse, ScaDense, Maze, DyMaze) and
-Table II (estimator ablations in Hold) with our models, written to docs/results.md beside the paper's numbers.
+Table II (estimator ablations in Hold) with our models, written as markdown beside the paper's numbers (the repository keeps its table in docs/results.md).
 
 Rows and the models they need (under the models folder):
 
@@ -24,9 +24,10 @@ from typing import Callable
 from reasan.errors import ReasanError
 from reasan.eval import metrics
 from reasan.eval import scenarios as sc
-from reasan.paths import REPO_ROOT, resolve_model_path
+from reasan.paths import resolve_model_path
 
-DEFAULT_RESULTS_MD = REPO_ROOT / "docs" / "results.md"
+DEFAULT_RESULTS_MD = Path("paper-results.md")
+"""Where `reasan-play paper` writes without --results-md: the working folder, never a tracked file."""
 TABLE_I_SCENARIOS = ("scasparse", "scadense", "maze", "dymaze")
 
 PAPER_TABLE_I = {

@@ -1,0 +1,89 @@
+"""What every CLI does with its outputs: paths checked before the work, strict JSON, model fingerprints."""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.metadata
+import json
+import math
+from pathlib import Path
+
+from reasan.errors import ReasanError
+
+
+def add_version(parser: argparse.ArgumentParser) -> None:
+    try:
+        version = importlib.metadata.version("reasan")
+    except importlib.metadata.PackageNotFoundError:
+        version = "unknown (not installed)"
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version}")
+
+
+def check_output(path: Path | None, suffix: str, flag: str) -> Path | None:
+    """Before any work: ``path`` must end in ``suffix`` and its folder must exist or be creatable (made now)."""
+    if path is None:
+        return None
+    path = Path(path)
+    if path.suffix.lower() != suffix:
+        raise ReasanError(f"{flag} {str(path)!r} must be a {suffix} file")
+    if path.is_dir():
+        raise ReasanError(f"{flag} {str(path)!r} is a folder; give a {suffix} file")
+    parent = path.parent
+    for folder in (parent, *parent.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                raise ReasanError(f"{flag} {str(path)!r}: {str(folder)!r} is a file, not a folder")
+            break
+    parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def check_positive(**values) -> None:
+    """Each keyword (flag name with '_' for '-') must be None or at least 1 (ints) / above 0 (floats)."""
+    for name, value in values.items():
+        if value is None:
+            continue
+        flag = "--" + name.replace("_", "-")
+        if isinstance(value, int) and value < 1:
+            raise ReasanError(f"{flag} must be at least 1, got {value}")
+        if isinstance(value, float) and not value > 0.0:
+            raise ReasanError(f"{flag} must be positive, got {value}")
+
+
+def strict(obj):
+    """``obj`` with every non-finite float replaced by None, so that the JSON is valid (no bare NaN)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(path: Path, obj) -> None:
+    Path(path).write_text(json.dumps(strict(obj), indent=2, allow_nan=False) + "\n")
+
+
+def sha256(path: Path) -> str | None:
+    path = Path(path)
+    if not path.is_file():
+        return None
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def model_record(path: Path | None) -> dict | None:
+    """{path, sha256} of a model given as a file or a folder (every file of the folder hashed)."""
+    if path is None:
+        return None
+    path = Path(path)
+    if path.is_dir():
+        return {"path": str(path), "files": {p.name: sha256(p) for p in sorted(path.iterdir()) if p.is_file()}}
+    return {"path": str(path), "sha256": sha256(path)}

@@ -1,0 +1,91 @@
+"""CLI outputs: paths checked before any work, strict JSON with seeds and model hashes, no silent overwrite."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+
+import pytest
+
+from reasan.cli import bench as bench_cli
+from reasan.cli import play as play_cli
+from reasan.cli import train as train_cli
+from reasan.cli.outputs import strict, write_json
+
+
+@pytest.fixture(autouse=True)
+def in_tmp(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+
+
+def one_line_error(main, argv, capsys) -> str:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), err
+    return err[0]
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["walk", "--out", "r.txt"], "--out 'r.txt' must be a .json file"),
+    (["walk", "--video", "v.txt"], "--video 'v.txt' must be a .mp4 file"),
+    (["maze", "--plot", "p.jpg"], "--plot 'p.jpg' must be a .png file"),
+    (["paper", "--results-md", "r.txt"], "--results-md 'r.txt' must be a .md file"),
+    (["maze", "--episodes", "0"], "--episodes must be at least 1"),
+    (["maze", "--seeds", "0"], "--seeds must be at least 1"),
+    (["multirobot", "--robots", "0"], "--robots must be at least 1"),
+    (["maze", "--episode-s", "-1"], "--episode-s must be positive"),
+])
+def test_play_checks_arguments_first(argv, expected, capsys):
+    assert expected in one_line_error(play_cli.main, argv, capsys)
+
+
+def test_output_inside_a_file_is_refused(tmp_path, capsys):
+    (tmp_path / "afile").write_text("x")
+    msg = one_line_error(play_cli.main, ["--scene", "maze", "--render", "afile/top.png"], capsys)
+    assert "'afile' is a file, not a folder" in msg
+
+
+def test_walk_json_is_strict_and_names_seed_and_model(exported, tmp_path):
+    out = tmp_path / "new" / "folder" / "tour.json"  # folders are made before the run
+    play_cli.main(["walk", "--policy", str(exported / "policy.onnx"), "--seed", "3", "--out", str(out)])
+    record = json.loads(out.read_text())  # json.loads accepts NaN; check the text too
+    assert "NaN" not in out.read_text() and "Infinity" not in out.read_text()
+    assert record["run"]["seed"] == 3 and record["run"]["scenario"] == "walk"
+    digest = hashlib.sha256((exported / "policy.onnx").read_bytes()).hexdigest()
+    assert record["run"]["models"]["loco"]["sha256"] == digest
+    assert len(record["segments"]) > 0
+
+
+def test_strict_json_turns_non_finite_numbers_into_null(tmp_path):
+    write_json(tmp_path / "x.json", {"a": float("nan"), "b": [1.0, float("inf")], "c": {"d": -math.inf}})
+    assert json.loads((tmp_path / "x.json").read_text()) == {"a": None, "b": [1.0, None], "c": {"d": None}}
+    assert strict((1, 2.5)) == [1, 2.5]
+
+
+def test_bench_checks_counts_and_out_first(capsys):
+    assert "--num-worlds counts must be at least 1" in one_line_error(bench_cli.main, ["raycast", "--num-worlds", "0"], capsys)
+    assert "--out 'x.csv' must be a .json file" in one_line_error(bench_cli.main, ["pipeline", "--out", "x.csv"], capsys)
+    assert "unknown --backend 'gpu'" in one_line_error(bench_cli.main, ["sim", "--backend", "gpu"], capsys)
+
+
+def test_fit_response_does_not_replace_a_fit_by_default(exported, capsys):
+    (exported / "response.json").write_text("{}")
+    try:
+        msg = one_line_error(train_cli.main, ["fit-response", "--loco", str(exported)], capsys)
+        assert "exists; pass --out" in msg and (exported / "response.json").read_text() == "{}"
+    finally:
+        (exported / "response.json").unlink()
+
+
+def test_every_cli_has_version_and_train_lists_tasks(capsys):
+    for main in (play_cli.main, bench_cli.main, train_cli.main):
+        with pytest.raises(SystemExit) as exc:
+            main(["--version"] if main is not train_cli.main else ["loco", "--version"])
+        assert exc.value.code == 0
+        assert "0.1.0" in capsys.readouterr().out
+    train_cli.main(["--list"])
+    listed = capsys.readouterr().out
+    assert listed.startswith("loco ") and "shield-stage2" in listed and "estimator" in listed
