@@ -89,3 +89,11 @@ def test_every_cli_has_version_and_train_lists_tasks(capsys):
     train_cli.main(["--list"])
     listed = capsys.readouterr().out
     assert listed.startswith("loco ") and "shield-stage2" in listed and "estimator" in listed
+
+
+def test_paper_writes_into_the_working_folder_by_default():
+    from pathlib import Path
+
+    from reasan.eval import paper
+
+    assert paper.DEFAULT_RESULTS_MD == Path("paper-results.md")
