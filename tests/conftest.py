@@ -73,3 +73,19 @@ def small_loco_cfg(num_envs: int = 4, clean: bool = True, seed: int = 0):
 def make_loco_cfg():
     """Factory fixture for small_loco_cfg."""
     return small_loco_cfg
+
+
+@pytest.fixture
+def cli_error(capsys):
+    """``cli_error(main, argv)``: run a CLI's main expecting exit code 2 and exactly one 'error: ...' line on
+    stderr; returns that line."""
+
+    def run(main, argv) -> str:
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: "), err
+        return err[0]
+
+    return run

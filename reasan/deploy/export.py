@@ -13,7 +13,8 @@ import onnx
 import onnxruntime as ort
 import torch
 
-from reasan.deploy.metadata import METADATA_KEY, ROBOT_METADATA
+from reasan.artifacts import METADATA_KEY
+from reasan.deploy.metadata import ROBOT_METADATA
 from reasan.deploy.model_folder import SUMMARY_FILE, check_replaceable, staging_folder, swap_in
 from reasan.deploy.policy import STATE_INPUTS, build_actor
 from reasan.errors import ReasanError

@@ -7,10 +7,8 @@ they were trained against, so that a deployment can tell when it pairs them with
 from __future__ import annotations
 
 import hashlib
-import json
 from pathlib import Path
 
-from reasan.artifacts import METADATA_KEY
 from reasan.errors import ReasanError
 from reasan.robots.go2 import go2
 

@@ -25,10 +25,8 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
-from reasan.artifacts import onnx_session
-from reasan.deploy.metadata import (
-    METADATA_KEY, NAV_PROPRIO_LAYOUT, NUM_RAYS, SHIELD_PROPRIO_LAYOUT, sha256_file,
-)
+from reasan.artifacts import METADATA_KEY, onnx_session
+from reasan.deploy.metadata import NAV_PROPRIO_LAYOUT, NUM_RAYS, SHIELD_PROPRIO_LAYOUT, sha256_file
 from reasan.deploy.policy import OnnxPolicy
 from reasan.errors import ReasanError
 from reasan.policies.frozen import LOCO_COMMAND_LIMITS

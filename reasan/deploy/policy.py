@@ -16,7 +16,7 @@ from rsl_rl.models import RNNModel
 from tensordict import TensorDict
 
 from reasan.artifacts import onnx_session
-from reasan.deploy.metadata import METADATA_KEY
+from reasan.artifacts import METADATA_KEY
 from reasan.errors import ReasanError
 from reasan.policies.agent import RayAgentCfg, agent_cfg_type
 from reasan import config

@@ -14,7 +14,7 @@ import onnxruntime as ort
 import torch
 import torch.nn as nn
 
-from reasan.deploy.metadata import METADATA_KEY
+from reasan.artifacts import METADATA_KEY
 from reasan.errors import ReasanError
 from reasan.estimator.model import ELEVATION_BINS, GRID_SCALE_M, HISTORY, IMU_DIM, NUM_RAYS, build_estimator
 from reasan.estimator.trainer import BEST, load_estimator_checkpoint, load_weights

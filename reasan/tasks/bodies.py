@@ -9,7 +9,6 @@ contact summary, so the upper tasks run the same rewards, rays and curricula on 
 from __future__ import annotations
 
 import abc
-import json
 from dataclasses import dataclass
 from pathlib import Path
 

@@ -12,7 +12,7 @@ import torch
 from reasan.cli import export as export_cli
 from reasan.cli import play as play_cli
 from reasan.cli import train as train_cli
-from reasan.deploy.metadata import METADATA_KEY
+from reasan.artifacts import METADATA_KEY
 
 
 @pytest.fixture(autouse=True)
@@ -21,81 +21,71 @@ def in_tmp(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
 
 
-def user_error(main, argv, capsys) -> str:
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    assert exc.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    assert err[0].startswith("error: ")
-    return err[0]
-
-
-def test_train_unknown_task(capsys):
-    msg = user_error(train_cli.main, ["walk"], capsys)
+def test_train_unknown_task(capsys, cli_error):
+    msg = cli_error(train_cli.main, ["walk"])
     assert "unknown task 'walk'" in msg and "valid tasks: loco, loco-stage2, shield" in msg
 
 
-def test_train_nav_without_a_shield_names_the_missing_model(capsys):
-    msg = user_error(train_cli.main, ["nav", "--shield", "no_such_shield"], capsys)
+def test_train_nav_without_a_shield_names_the_missing_model(capsys, cli_error):
+    msg = cli_error(train_cli.main, ["nav", "--shield", "no_such_shield"])
     assert "no_such_shield" in msg and "reasan-train shield" in msg
 
 
-def test_train_unknown_set_key_names_closest(capsys):
-    msg = user_error(train_cli.main, ["loco", "--set", "env.rewards.trak_lin_vel_xy_exp=1.0"], capsys)
+def test_train_unknown_set_key_names_closest(capsys, cli_error):
+    msg = cli_error(train_cli.main, ["loco", "--set", "env.rewards.trak_lin_vel_xy_exp=1.0"])
     assert "unknown config key 'env.rewards.trak_lin_vel_xy_exp'" in msg
     assert "env.rewards.track_lin_vel_xy_exp" in msg
 
 
-def test_train_malformed_set_item(capsys):
-    msg = user_error(train_cli.main, ["loco", "--set", "env.rewards.alive"], capsys)
+def test_train_malformed_set_item(capsys, cli_error):
+    msg = cli_error(train_cli.main, ["loco", "--set", "env.rewards.alive"])
     assert "expected key=value" in msg
 
 
-def test_train_bad_set_value(capsys):
-    msg = user_error(train_cli.main, ["loco", "--set", "env.num_envs=many"], capsys)
+def test_train_bad_set_value(capsys, cli_error):
+    msg = cli_error(train_cli.main, ["loco", "--set", "env.num_envs=many"])
     assert "env.num_envs" in msg and "cannot parse" in msg
 
 
-def test_train_resume_missing_path(tmp_path, capsys):
-    msg = user_error(train_cli.main, ["loco", "--resume", str(tmp_path / "no_such_run")], capsys)
+def test_train_resume_missing_path(tmp_path, capsys, cli_error):
+    msg = cli_error(train_cli.main, ["loco", "--resume", str(tmp_path / "no_such_run")])
     assert "does not exist" in msg and "no_such_run" in msg
 
 
-def test_train_resume_empty_folder(tmp_path, capsys):
+def test_train_resume_empty_folder(tmp_path, capsys, cli_error):
     (tmp_path / "empty").mkdir()
-    msg = user_error(train_cli.main, ["loco", "--resume", str(tmp_path / "empty")], capsys)
+    msg = cli_error(train_cli.main, ["loco", "--resume", str(tmp_path / "empty")])
     assert "no model_<iteration>.pt" in msg
 
 
-def test_train_resume_obs_size_mismatch(checkpoint_path, tmp_path, capsys):
+def test_train_resume_obs_size_mismatch(checkpoint_path, tmp_path, capsys, cli_error):
     ckpt = torch.load(checkpoint_path, weights_only=False)
     ckpt["infos"]["obs_dims"] = {"actor": 48, "critic": 91}
     bad = tmp_path / "model_2.pt"
     torch.save(ckpt, bad)
-    msg = user_error(train_cli.main, ["loco", "--resume", str(bad), "--num-envs", "4", "--device", "cpu",
-                                      "--run-dir", str(tmp_path / "out")], capsys)
+    msg = cli_error(train_cli.main, ["loco", "--resume", str(bad), "--num-envs", "4", "--device", "cpu",
+                                      "--run-dir", str(tmp_path / "out")])
     assert "obs sizes" in msg and "48" in msg and "45" in msg
     assert not list((tmp_path / "out").glob("model_*.pt"))
 
 
-def test_train_resume_non_reasan_pt(tmp_path, capsys):
+def test_train_resume_non_reasan_pt(tmp_path, capsys, cli_error):
     foreign = tmp_path / "foreign.pt"
     torch.save({"model": {"w": torch.zeros(3)}}, foreign)
-    msg = user_error(train_cli.main, ["loco", "--resume", str(foreign)], capsys)
+    msg = cli_error(train_cli.main, ["loco", "--resume", str(foreign)])
     assert "not a reasan-train checkpoint" in msg
 
 
-def test_train_resume_corrupt_file(tmp_path, capsys):
+def test_train_resume_corrupt_file(tmp_path, capsys, cli_error):
     corrupt = tmp_path / "model_5.pt"
     corrupt.write_bytes(b"\x00garbage")
-    msg = user_error(train_cli.main, ["loco", "--resume", str(tmp_path)], capsys)
+    msg = cli_error(train_cli.main, ["loco", "--resume", str(tmp_path)])
     assert "cannot read checkpoint" in msg
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without CUDA")
-def test_train_cuda_without_gpu(capsys):
-    msg = user_error(train_cli.main, ["loco", "--device", "cuda"], capsys)
+def test_train_cuda_without_gpu(capsys, cli_error):
+    msg = cli_error(train_cli.main, ["loco", "--device", "cuda"])
     assert "no CUDA device" in msg
 
 
@@ -106,25 +96,25 @@ def test_train_list_keys(capsys):
     assert "agent.ppo.learning_rate = 0.001" in out
 
 
-def test_play_unknown_scenario_lists_valid(capsys):
-    msg = user_error(play_cli.main, ["stairs"], capsys)
+def test_play_unknown_scenario_lists_valid(capsys, cli_error):
+    msg = cli_error(play_cli.main, ["stairs"])
     assert "unknown scenario 'stairs'" in msg and "valid scenarios: walk" in msg
 
 
-def test_play_missing_policy_file(tmp_path, capsys):
-    msg = user_error(play_cli.main, ["walk", "--policy", str(tmp_path / "nope.onnx")], capsys)
+def test_play_missing_policy_file(tmp_path, capsys, cli_error):
+    msg = cli_error(play_cli.main, ["walk", "--policy", str(tmp_path / "nope.onnx")])
     assert "not found" in msg and "nope.onnx" in msg
-    msg = user_error(play_cli.main, ["walk", "--policy", str(tmp_path / "nope_run")], capsys)
+    msg = cli_error(play_cli.main, ["walk", "--policy", str(tmp_path / "nope_run")])
     assert "not found" in msg
 
 
 @pytest.mark.skipif(play_cli.MODELS_DIR.joinpath("loco", "policy.onnx").is_file(), reason="a shipped model exists")
-def test_play_without_shipped_model(capsys):
-    msg = user_error(play_cli.main, ["walk"], capsys)
+def test_play_without_shipped_model(capsys, cli_error):
+    msg = cli_error(play_cli.main, ["walk"])
     assert "no shipped loco model" in msg and "--policy" in msg
 
 
-def test_play_policy_of_wrong_family(exported, tmp_path, capsys):
+def test_play_policy_of_wrong_family(exported, tmp_path, capsys, cli_error):
     model = onnx.load(str(exported / "policy.onnx"))
     for prop in model.metadata_props:
         if prop.key == METADATA_KEY:
@@ -132,25 +122,25 @@ def test_play_policy_of_wrong_family(exported, tmp_path, capsys):
             meta["family"] = "nav"
             prop.value = json.dumps(meta)
     onnx.save(model, str(tmp_path / "nav.onnx"))
-    msg = user_error(play_cli.main, ["walk", "--policy", str(tmp_path / "nav.onnx")], capsys)
+    msg = cli_error(play_cli.main, ["walk", "--policy", str(tmp_path / "nav.onnx")])
     assert "walk needs a locomotion policy" in msg and "'nav'" in msg
 
 
-def test_export_empty_dir(tmp_path, capsys):
+def test_export_empty_dir(tmp_path, capsys, cli_error):
     (tmp_path / "empty").mkdir()
-    msg = user_error(export_cli.main, [str(tmp_path / "empty"), "--out", str(tmp_path / "out")], capsys)
+    msg = cli_error(export_cli.main, [str(tmp_path / "empty"), "--out", str(tmp_path / "out")])
     assert "no model_<iteration>.pt" in msg
     assert not (tmp_path / "out").exists()
 
 
-def test_export_missing_dir(tmp_path, capsys):
-    msg = user_error(export_cli.main, [str(tmp_path / "missing"), "--out", str(tmp_path / "out")], capsys)
+def test_export_missing_dir(tmp_path, capsys, cli_error):
+    msg = cli_error(export_cli.main, [str(tmp_path / "missing"), "--out", str(tmp_path / "out")])
     assert "does not exist" in msg
 
 
-def test_export_non_reasan_checkpoint(tmp_path, capsys):
+def test_export_non_reasan_checkpoint(tmp_path, capsys, cli_error):
     torch.save({"weights": torch.zeros(1)}, tmp_path / "model_3.pt")
-    msg = user_error(export_cli.main, [str(tmp_path), "--out", str(tmp_path / "out")], capsys)
+    msg = cli_error(export_cli.main, [str(tmp_path), "--out", str(tmp_path / "out")])
     assert "not a reasan-train checkpoint" in msg
 
 
@@ -200,8 +190,8 @@ def test_train_killed_with_sigterm_saves_and_resumes(tmp_path):
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
-def test_train_warp_backend_without_cuda(capsys):
-    msg = user_error(train_cli.main, ["loco", "--backend", "warp", "--num-envs", "2"], capsys)
+def test_train_warp_backend_without_cuda(capsys, cli_error):
+    msg = cli_error(train_cli.main, ["loco", "--backend", "warp", "--num-envs", "2"])
     assert "no CUDA device" in msg and "--backend cpu" in msg
 
 
@@ -217,6 +207,6 @@ def test_checkpoint_moves_between_backends(checkpoint_path, tmp_path):
     assert (run / f"model_{start + 1}.pt").is_file()
 
 
-def test_train_more_mini_batches_than_envs(capsys):
-    msg = user_error(train_cli.main, ["loco", "--num-envs", "2", "--set", "agent.ppo.num_mini_batches=4"], capsys)
+def test_train_more_mini_batches_than_envs(capsys, cli_error):
+    msg = cli_error(train_cli.main, ["loco", "--num-envs", "2", "--set", "agent.ppo.num_mini_batches=4"])
     assert "num_mini_batches=4" in msg and "--num-envs" in msg

@@ -19,15 +19,6 @@ def in_tmp(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
 
 
-def one_line_error(main, argv, capsys) -> str:
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    assert exc.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: "), err
-    return err[0]
-
-
 @pytest.mark.parametrize("argv, expected", [
     (["walk", "--out", "r.txt"], "--out 'r.txt' must be a .json file"),
     (["walk", "--video", "v.txt"], "--video 'v.txt' must be a .mp4 file"),
@@ -38,13 +29,13 @@ def one_line_error(main, argv, capsys) -> str:
     (["multirobot", "--robots", "0"], "--robots must be at least 1"),
     (["maze", "--episode-s", "-1"], "--episode-s must be positive"),
 ])
-def test_play_checks_arguments_first(argv, expected, capsys):
-    assert expected in one_line_error(play_cli.main, argv, capsys)
+def test_play_checks_arguments_first(argv, expected, capsys, cli_error):
+    assert expected in cli_error(play_cli.main, argv)
 
 
-def test_output_inside_a_file_is_refused(tmp_path, capsys):
+def test_output_inside_a_file_is_refused(tmp_path, capsys, cli_error):
     (tmp_path / "afile").write_text("x")
-    msg = one_line_error(play_cli.main, ["--scene", "maze", "--render", "afile/top.png"], capsys)
+    msg = cli_error(play_cli.main, ["--scene", "maze", "--render", "afile/top.png"])
     assert "'afile' is a file, not a folder" in msg
 
 
@@ -65,16 +56,16 @@ def test_strict_json_turns_non_finite_numbers_into_null(tmp_path):
     assert strict((1, 2.5)) == [1, 2.5]
 
 
-def test_bench_checks_counts_and_out_first(capsys):
-    assert "--num-worlds counts must be at least 1" in one_line_error(bench_cli.main, ["raycast", "--num-worlds", "0"], capsys)
-    assert "--out 'x.csv' must be a .json file" in one_line_error(bench_cli.main, ["pipeline", "--out", "x.csv"], capsys)
-    assert "unknown --backend 'gpu'" in one_line_error(bench_cli.main, ["sim", "--backend", "gpu"], capsys)
+def test_bench_checks_counts_and_out_first(capsys, cli_error):
+    assert "--num-worlds counts must be at least 1" in cli_error(bench_cli.main, ["raycast", "--num-worlds", "0"])
+    assert "--out 'x.csv' must be a .json file" in cli_error(bench_cli.main, ["pipeline", "--out", "x.csv"])
+    assert "unknown --backend 'gpu'" in cli_error(bench_cli.main, ["sim", "--backend", "gpu"])
 
 
-def test_fit_response_does_not_replace_a_fit_by_default(exported, capsys):
+def test_fit_response_does_not_replace_a_fit_by_default(exported, capsys, cli_error):
     (exported / "response.json").write_text("{}")
     try:
-        msg = one_line_error(train_cli.main, ["fit-response", "--loco", str(exported)], capsys)
+        msg = cli_error(train_cli.main, ["fit-response", "--loco", str(exported)])
         assert "exists; pass --out" in msg and (exported / "response.json").read_text() == "{}"
     finally:
         (exported / "response.json").unlink()

@@ -14,15 +14,6 @@ def in_tmp(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
 
 
-def user_error(argv, capsys) -> str:
-    with pytest.raises(SystemExit) as exc:
-        train_cli.main(argv)
-    assert exc.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: "), err
-    return err[0]
-
-
 @pytest.mark.parametrize("argv, expected", [
     (["--num-envs", "0"], "--num-envs / env.num_envs must be at least 1"),
     (["--max-iterations", "0"], "--max-iterations / agent.max_iterations must be at least 1"),
@@ -33,13 +24,13 @@ def user_error(argv, capsys) -> str:
     (["--device", "bogus"], "unknown device 'bogus'"),
     (["--backend", "bogus"], "unknown --backend 'bogus'; valid backends: cpu, warp"),
 ])
-def test_bad_values_are_one_line_errors(argv, expected, capsys, tmp_path):
-    msg = user_error(["loco", *argv, "--run-dir", str(tmp_path / "run")], capsys)
+def test_bad_values_are_one_line_errors(argv, expected, capsys, tmp_path, cli_error):
+    msg = cli_error(train_cli.main, ["loco", *argv, "--run-dir", str(tmp_path / "run")])
     assert expected in msg
     assert not (tmp_path / "run").exists(), "nothing may be written before the inputs are checked"
 
 
-def test_a_run_folder_with_checkpoints_is_not_overwritten(capsys, tmp_path):
+def test_a_run_folder_with_checkpoints_is_not_overwritten(capsys, tmp_path, cli_error):
     run = tmp_path / "run"
     argv = ["loco", "--num-envs", "4", "--max-iterations", "1", "--device", "cpu", "--backend", "cpu",
             "--set", "agent.num_steps_per_env=4", "--set", "env.num_threads=1", "--run-dir", str(run)]
@@ -50,7 +41,7 @@ def test_a_run_folder_with_checkpoints_is_not_overwritten(capsys, tmp_path):
     config = json.loads((run / "config.json").read_text())
     assert config["env"]["num_envs"] == 4 and config["agent"]["num_steps_per_env"] == 4
     assert config["command"][0] == "reasan-train" and "torch" in config["versions"]
-    msg = user_error(argv, capsys)
+    msg = cli_error(train_cli.main, argv)
     assert "already holds checkpoints (model_0.pt)" in msg and f"--resume {run}" in msg
     assert first[0].stat().st_mtime_ns == stamp
     train_cli.main(["loco", "--resume", str(run), "--max-iterations", "1", "--device", "cpu"])

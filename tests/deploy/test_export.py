@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from reasan.deploy.export import PARITY_TOLERANCE, export_run, rollout_parity
-from reasan.deploy.metadata import METADATA_KEY
+from reasan.artifacts import METADATA_KEY
 from reasan.deploy.policy import OnnxPolicy, TorchPolicy, build_actor, load_policy
 from reasan.errors import ReasanError
 from reasan.robots.go2 import go2

@@ -17,7 +17,8 @@ from tensordict import TensorDict
 
 from reasan import config
 from reasan.deploy.export import export_run
-from reasan.deploy.metadata import METADATA_KEY, module_fingerprint, sha256_file
+from reasan.artifacts import METADATA_KEY
+from reasan.deploy.metadata import module_fingerprint, sha256_file
 from reasan.deploy.pipeline import Pipeline, PipelineWarning, Sensors
 from reasan.deploy.policy import OnnxPolicy, TorchPolicy
 from reasan.errors import ReasanError

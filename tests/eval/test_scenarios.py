@@ -22,7 +22,7 @@ from reasan import config
 from reasan.deploy.policy import build_actor
 from reasan.cli import play as play_cli
 from reasan.deploy.export import export_run
-from reasan.deploy.metadata import METADATA_KEY
+from reasan.artifacts import METADATA_KEY
 from reasan.errors import ReasanError
 from reasan.eval import paper, scenarios
 from reasan.eval.scenarios import ScenarioCfg, ScenarioWorlds, goal_command, make_systems, run_scenario, scene_batch
@@ -226,29 +226,20 @@ def test_paper_writes_results_md(models, tmp_path, capsys):
     assert "Table II / hold" in capsys.readouterr().out
 
 
-def one_line_error(argv, capsys) -> str:
-    with pytest.raises(SystemExit) as exc:
-        play_cli.main(argv)
-    assert exc.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: ")
-    return err[0]
-
-
-def test_errors(models, tmp_path, capsys):
-    msg = one_line_error(["scasprse"], capsys)
+def test_errors(models, tmp_path, capsys, cli_error):
+    msg = cli_error(play_cli.main, ["scasprse"])
     assert all(n in msg for n in ("valid scenarios", *scenarios.SCENARIOS, "paper"))
     partial = tmp_path / "models"
     shutil.copytree(models, partial, ignore=shutil.ignore_patterns("nav", "estimator"))
-    msg = one_line_error(["maze", "--models-dir", str(partial)], capsys)
+    msg = cli_error(play_cli.main, ["maze", "--models-dir", str(partial)])
     assert "REASAN needs the nav module" in msg and "reasan-train nav" in msg and "--nav" in msg
-    msg = one_line_error(["hold", "--models-dir", str(partial), "--modules", "rea", "--rays", "estimator"], capsys)
+    msg = cli_error(play_cli.main, ["hold", "--models-dir", str(partial), "--modules", "rea", "--rays", "estimator"])
     assert "estimator module" in msg and "reasan-train estimator" in msg
-    msg = one_line_error(["scadense", "--models-dir", str(partial), "--modules", "end2end"], capsys)
+    msg = cli_error(play_cli.main, ["scadense", "--models-dir", str(partial), "--modules", "end2end"])
     assert "End2End" in msg and "no model" in msg
-    msg = one_line_error(["scadense", "--models-dir", str(tmp_path / "empty")], capsys)
+    msg = cli_error(play_cli.main, ["scadense", "--models-dir", str(tmp_path / "empty")])
     assert "loco module" in msg and "reasan-train loco" in msg
-    assert "valid --modules" in one_line_error(["hold", "--models-dir", str(models), "--modules", "rea,foo"], capsys)
-    assert "at least 2 robots" in one_line_error(["multirobot", "--models-dir", str(models), "--robots", "1"], capsys)
+    assert "valid --modules" in cli_error(play_cli.main, ["hold", "--models-dir", str(models), "--modules", "rea,foo"])
+    assert "at least 2 robots" in cli_error(play_cli.main, ["multirobot", "--models-dir", str(models), "--robots", "1"])
     with pytest.raises(ReasanError, match="valid scenarios"):
         scenarios.check_cfg(ScenarioCfg(scenario="nowhere"))

@@ -149,23 +149,14 @@ def test_play_herding_cli(shield_run, tmp_path, capsys):
     assert set(result["herding"]) == {"REA", "pass-through"} and result["config"]["episodes"] == 2
 
 
-def one_line_error(argv, capsys) -> str:
-    with pytest.raises(SystemExit) as exc:
-        play_cli.main(argv)
-    assert exc.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: ")
-    return err[0]
-
-
-def test_play_shield_errors(tmp_path, capsys, monkeypatch):
-    msg = one_line_error(["herdng"], capsys)
+def test_play_shield_errors(tmp_path, capsys, monkeypatch, cli_error):
+    msg = cli_error(play_cli.main, ["herdng"])
     assert "valid scenarios: walk, herding, softchase, shield-bench" in msg
-    msg = one_line_error(["shield-bench", "--shield", str(tmp_path / "none")], capsys)
+    msg = cli_error(play_cli.main, ["shield-bench", "--shield", str(tmp_path / "none")])
     assert "none" in msg and "models/shield" in msg and "reasan-train shield" in msg and "reasan-export" in msg
     monkeypatch.setattr(play_cli, "MODELS_DIR", tmp_path)  # no models/shield there
     monkeypatch.setattr(shield_eval, "DEFAULT_SHIELD", tmp_path / "shield")
-    msg = one_line_error(["softchase", "--loco", str(LOCO)], capsys)
+    msg = cli_error(play_cli.main, ["softchase", "--loco", str(LOCO)])
     assert "no shield model" in msg and "reasan-train shield" in msg and "reasan-export" in msg
 
 
