@@ -58,7 +58,7 @@ def check_replaceable(out_dir: Path, family: str, task: str, force: bool) -> Non
     old = existing_model(out_dir)
     if old is None or force:
         return
-    if old.get("family") != family or old.get("task") != task:
+    if old.get("family") != family or old.get("task") not in (None, task):  # older estimator exports name no task
         raise ReasanError(f"{str(out_dir)!r} holds a {old.get('family')} model (task {old.get('task')!r}); refusing to "
                           f"replace it with a {family} model (task {task!r}): choose another --out or pass --force")
 

@@ -14,7 +14,10 @@ from reasan.errors import ReasanError
 from reasan.estimator.dataset import ShardDataset
 from reasan.estimator.export import export_estimator
 from reasan.estimator.model import ESTIMATORS
-from reasan.estimator.trainer import BEST, EstimatorTrainCfg, EstimatorTrainer, load_estimator_checkpoint
+from reasan.cli.outputs import check_positive
+from reasan.deploy.model_folder import check_replaceable
+from reasan.devices import torch_device
+from reasan.estimator.trainer import BEST, LAST, EstimatorTrainCfg, EstimatorTrainer, load_estimator_checkpoint
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,6 +51,12 @@ def resolve_cfg(args) -> EstimatorTrainCfg:
             setattr(cfg, field, value)
     if cfg.epochs < 1 or cfg.batch_frames < 1:
         raise ReasanError(f"--epochs and --batch-frames must be >= 1, got {cfg.epochs} and {cfg.batch_frames}")
+    if not cfg.lr > 0.0:
+        raise ReasanError(f"--lr must be positive, got {cfg.lr}")
+    if cfg.num_workers < 0:
+        raise ReasanError(f"--num-workers must be at least 0, got {cfg.num_workers}")
+    check_positive(minutes=args.minutes)
+    torch_device(cfg.device or "cpu")
     return cfg
 
 
@@ -59,13 +68,20 @@ def train_main(argv: list[str]) -> dict:
     for split in ("train", "val"):
         if not (args.data / split).is_dir():
             raise ReasanError(f"--data {str(args.data)!r} has no {split}/ folder; collect it with reasan-train estimator --collect")
-    train_data, val_data = ShardDataset(args.data / "train"), ShardDataset(args.data / "val")
     if args.run_dir is not None:
         run_dir = args.run_dir
     elif args.resume is not None:
         run_dir = args.resume if args.resume.is_dir() else args.resume.parent
     else:
         run_dir = Path("runs") / f"estimator-{cfg.variant}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    if args.resume is None and any((run_dir / name).exists() for name in (LAST, BEST)):
+        raise ReasanError(f"run folder {str(run_dir)!r} already holds estimator checkpoints; continue it with "
+                          f"--resume {run_dir} or choose another --run-dir")
+    if args.export is not None:
+        check_replaceable(args.export, "estimator", "estimator", force=False)
+        if args.export.exists() and not args.export.is_dir():
+            raise ReasanError(f"--export {str(args.export)!r} is a file; give a folder")
+    train_data, val_data = ShardDataset(args.data / "train"), ShardDataset(args.data / "val")
     trainer = EstimatorTrainer(cfg, train_data, val_data, run_dir, resume=args.resume)
     print(f"training estimator {cfg.variant!r} on {len(train_data)} frames ({len(val_data)} validation) on "
           f"{trainer.device}; checkpoints in {run_dir}")

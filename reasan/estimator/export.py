@@ -4,7 +4,7 @@ against torch, with a JSON metadata entry under key "reasan" that tells a deploy
 from __future__ import annotations
 
 import json
-import os
+import shutil
 import warnings
 from pathlib import Path
 
@@ -15,6 +15,7 @@ import torch
 import torch.nn as nn
 
 from reasan.artifacts import METADATA_KEY
+from reasan.deploy.model_folder import SUMMARY_FILE, check_replaceable, staging_folder, swap_in
 from reasan.errors import ReasanError
 from reasan.estimator.model import ELEVATION_BINS, GRID_SCALE_M, HISTORY, IMU_DIM, NUM_RAYS, build_estimator
 from reasan.estimator.trainer import BEST, load_estimator_checkpoint, load_weights
@@ -73,27 +74,31 @@ def onnx_parity(model: nn.Module, onnx_path: Path, trials: int = 4, seed: int = 
     return worst
 
 
-def export_estimator(checkpoint: Path, out_dir: Path, tolerance: float = PARITY_TOLERANCE) -> dict:
+def export_estimator(checkpoint: Path, out_dir: Path, tolerance: float = PARITY_TOLERANCE, force: bool = False) -> dict:
     """Export a run's ``best.pt`` (or the given checkpoint file) to ``out_dir``: estimator.onnx,
-    estimator.pt (weights, variant and metadata; no optimizer state) and export.json. Nothing is
-    written if ONNX Runtime and torch differ by more than ``tolerance``. Returns the summary."""
+    estimator.pt (weights, variant and metadata; no optimizer state) and export.json, staged beside
+    ``out_dir`` and swapped in whole (reasan.deploy.model_folder). Nothing changes if ONNX Runtime and
+    torch differ by more than ``tolerance``. Returns the summary with ``replaced`` and ``dropped`` files."""
     checkpoint = Path(checkpoint)
     ckpt = load_estimator_checkpoint(checkpoint / BEST if checkpoint.is_dir() else checkpoint)
     model = build_estimator(ckpt["variant"])
     load_weights(model, ckpt, ckpt["variant"])
     metadata = estimator_metadata(ckpt["variant"], int(ckpt["epoch"]), float(ckpt["val_loss"]))
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    onnx_path, tmp = out_dir / "estimator.onnx", out_dir / "estimator.onnx.tmp"
+    check_replaceable(out_dir, "estimator", "estimator", force)
+    staged = staging_folder(out_dir)
     try:
-        export_onnx(model, tmp, metadata)
-        error = onnx_parity(model, tmp)
+        export_onnx(model, staged / "estimator.onnx", metadata)
+        error = onnx_parity(model, staged / "estimator.onnx")
         if error > tolerance:
-            raise ReasanError(f"ONNX and torch differ by {error:.2e} > {tolerance:g} on random inputs; export rejected")
-        os.replace(tmp, onnx_path)
+            raise ReasanError(f"ONNX and torch differ by {error:.2e} > {tolerance:g} on random inputs; export rejected, "
+                              f"{str(out_dir)!r} left as it was")
+        torch.save({"variant": ckpt["variant"], "model": model.state_dict(), "metadata": metadata}, staged / "estimator.pt")
+        summary = {"checkpoint": ckpt["path"], "parity_max_abs_error": error, "opset": OPSET, "task": "estimator",
+                   **metadata}
+        (staged / SUMMARY_FILE).write_text(json.dumps(summary, indent=2) + "\n")
+        replaced = sorted(p.name for p in staged.iterdir() if (out_dir / p.name).exists())
+        dropped = swap_in(staged, out_dir)
     finally:
-        tmp.unlink(missing_ok=True)
-    torch.save({"variant": ckpt["variant"], "model": model.state_dict(), "metadata": metadata}, out_dir / "estimator.pt")
-    summary = {"checkpoint": ckpt["path"], "parity_max_abs_error": error, "opset": OPSET, **metadata}
-    (out_dir / "export.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return summary
+        shutil.rmtree(staged, ignore_errors=True)
+    return {**summary, "replaced": replaced, "dropped": dropped}

@@ -62,3 +62,18 @@ def test_export_is_refused_when_parity_fails(checkpoint, tmp_path):
     with pytest.raises(ReasanError, match="export rejected"):  # a negative tolerance: any difference, even 0, fails
         export_estimator(checkpoint[0], tmp_path, tolerance=-1.0)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_export_never_replaces_a_policy_folder_and_reexport_swaps(checkpoint, tmp_path):
+    loco = tmp_path / "loco"
+    loco.mkdir()
+    (loco / "export.json").write_text('{"family": "loco", "task": "loco"}')
+    with pytest.raises(ReasanError, match="holds a loco model"):
+        export_estimator(checkpoint[0], loco)
+    assert [p.name for p in loco.iterdir()] == ["export.json"]
+    out = tmp_path / "estimator"
+    export_estimator(checkpoint[0], out)
+    (out / "card.json").write_text("{}")
+    summary = export_estimator(checkpoint[0], out)
+    assert "estimator.onnx" in summary["replaced"] and summary["dropped"] == ["card.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["estimator.onnx", "estimator.pt", "export.json"]
