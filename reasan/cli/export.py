@@ -17,7 +17,7 @@ def main(argv=None) -> None:
     p.add_argument("--force", action="store_true", help="replace a folder that holds a model of another task")
     add_version(p)
     args = p.parse_args(argv)
-    from reasan.deploy.export import export_run
+    from reasan.policies.export import export_run
 
     summary = export_run(args.run, args.out, force=args.force)
     print(f"exported {summary['checkpoint']} (iteration {summary['iteration']}) to {args.out}/policy.onnx; "

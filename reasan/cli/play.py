@@ -216,7 +216,7 @@ def main(argv=None) -> None:
         if args.out is not None:
             write_results(args, summary, _model_paths(args))
         return None
-    from reasan.deploy.policy import load_policy
+    from reasan.policies.runners import load_policy
     from reasan.eval import walk
 
     path = args.policy or default_loco_model()

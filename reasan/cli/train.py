@@ -215,7 +215,7 @@ def main(argv=None) -> None:
     if argv and argv[0] in SUBCOMMANDS:
         return SUBCOMMANDS[argv[0]](argv[1:])
     if argv and argv[0] == "estimator":
-        from reasan.estimator.cli import estimator_main
+        from reasan.cli.estimator import estimator_main
 
         return estimator_main(argv[1:])
     if argv and argv[0] == "--list":

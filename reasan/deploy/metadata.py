@@ -6,43 +6,20 @@ they were trained against, so that a deployment can tell when it pairs them with
 
 from __future__ import annotations
 
-import hashlib
-from pathlib import Path
-
+from reasan.artifacts import module_fingerprint
 from reasan.errors import ReasanError
+from reasan.interface import (
+    LOCO_COMMAND_LIMITS, LOCO_COMMAND_SCALE, LOCO_OBS_LAYOUT, NUM_RAYS, PROPRIO_LAYOUTS, RAY_CLIP_M,
+    RAY_FIRST_ANGLE_DEG, RAY_STEP_DEG,
+)
 from reasan.robots.go2 import go2
 
-NUM_RAYS = 180
-RAY_CLIP_M = 3.0
-"""Policy rays: distance clipped to 3 m, divided by 3 (1.0 = 3 m or nothing closer)."""
-
-SHIELD_PROPRIO_LAYOUT = (
-    ("base_ang_vel_b", 3, 0.25),
-    ("projected_gravity", 3, 1.0),
-    ("input_velocity_command", 3, 1.0),
-    ("last_action", 3, 1.0),
-)
-"""Shield actor 'proprio' group (12): gyro, gravity, the command to make safe (v_x, v_y, w_z raw),
-the shield's own previous raw output. (name, size, scale) as ACTOR_OBS_LAYOUT of the loco task."""
-
-NAV_PROPRIO_LAYOUT = (
-    ("base_ang_vel_b", 3, 0.25),
-    ("projected_gravity", 3, 1.0),
-    ("goal_pos_xy_yaw_frame", 2, 1.0),
-    ("last_action", 3, 1.0),
-)
-"""Navigation actor 'proprio' group (11): gyro, gravity, goal (x, y) in the yaw-only base frame (m,
-unclipped), the nav policy's own previous raw output."""
-
-PROPRIO_LAYOUTS = {"shield": SHIELD_PROPRIO_LAYOUT, "nav": NAV_PROPRIO_LAYOUT}
 LOWER_MODULE_KEYS = {"shield": ("loco_model",), "nav": ("shield_model", "loco_model")}
 """env_cfg keys naming the frozen lower modules of each ray family."""
 
 
 def loco_metadata(infos: dict | None = None) -> dict:
     """Robot and I/O facts a deployment of the loco policy needs (everything in policy joint order)."""
-    from reasan.tasks.loco import ACTOR_OBS_LAYOUT, LOCO_COMMAND_SCALE
-
     return {
         "joint_names": list(go2.JOINT_NAMES),
         "default_joint_pos_rad": go2.DEFAULT_JOINT_POS_RAD.tolist(),
@@ -55,7 +32,7 @@ def loco_metadata(infos: dict | None = None) -> dict:
         "action_smoothing": go2.ACTION_SMOOTHING,
         "policy_dt_s": go2.POLICY_DT_S,
         "physics_dt_s": go2.PHYSICS_DT_S,
-        "obs_layout": [{"name": name, "size": size, "scale": scale} for name, size, scale in ACTOR_OBS_LAYOUT],
+        "obs_layout": [{"name": name, "size": size, "scale": scale} for name, size, scale in LOCO_OBS_LAYOUT],
         "command_scale": list(LOCO_COMMAND_SCALE),
         "unitree_motor_index": list(go2.UNITREE_MOTOR_INDEX),
     }
@@ -65,8 +42,8 @@ def ray_layout() -> dict:
     """The 180-ray fan both ray policies (and the estimator's output) use."""
     return {
         "num_rays": NUM_RAYS,
-        "first_angle_deg": -180.0,
-        "step_deg": 2.0,
+        "first_angle_deg": RAY_FIRST_ANGLE_DEG,
+        "step_deg": RAY_STEP_DEG,
         "angle_of_ray_k_deg": "-180 + 2k",
         "direction": "counter-clockwise seen from above (k=0 backward, 45 right, 90 forward, 135 left)",
         "frame": "yaw-only base frame, horizontal, from the base origin",
@@ -77,8 +54,6 @@ def ray_layout() -> dict:
 
 
 def velocity_command_output() -> dict:
-    from reasan.policies.frozen import LOCO_COMMAND_LIMITS
-
     return {
         "names": ["v_x", "v_y", "w_z"],
         "units": ["m/s", "m/s", "rad/s"],
@@ -118,58 +93,6 @@ def shield_metadata(infos: dict | None = None) -> dict:
 def nav_metadata(infos: dict | None = None) -> dict:
     """I/O of the navigation policy: (proprio 11, rays 180) -> velocity command; its shield and loco."""
     return _ray_family_metadata("nav", infos)
-
-
-def sha256_file(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def _resolve_model_file(path: Path) -> Path | None:
-    """The file a lower-module path stands for: an .onnx or .pt file itself; in a folder its policy.onnx,
-    else its policy.pt, else its latest model_<it>.pt checkpoint."""
-    if path.is_file():
-        return path
-    if path.is_dir():
-        for name in ("policy.onnx", "policy.pt"):
-            if (path / name).is_file():
-                return path / name
-        from reasan.train.checkpoint import latest_checkpoint
-
-        try:
-            return latest_checkpoint(path)
-        except ReasanError:
-            return None
-    return None
-
-
-def _provenance(file: Path) -> tuple[str | None, int | None]:
-    """(task, iteration) recorded in an exported ONNX file or a checkpoint / policy.pt."""
-    try:
-        if file.suffix == ".onnx":
-            from reasan.artifacts import onnx_metadata
-
-            meta = onnx_metadata(file)
-            return meta.get("task"), meta.get("iteration")
-        import torch
-
-        ckpt = torch.load(file, map_location="cpu", weights_only=False)
-        return ckpt["infos"].get("task"), int(ckpt["iter"])
-    except Exception:  # a foreign file: the hash still identifies it
-        return None, None
-
-
-def module_fingerprint(path) -> dict:
-    """{path, file, sha256, task, iteration} of a lower module given as an ONNX file, a policy.pt, a
-    checkpoint or a folder (see _resolve_model_file); a missing file gives {"path": ..., "sha256": None}."""
-    file = _resolve_model_file(Path(path))
-    if file is None:
-        return {"path": str(path), "sha256": None}
-    task, iteration = _provenance(file)
-    return {"path": str(path), "file": str(file), "sha256": sha256_file(file), "task": task, "iteration": iteration}
 
 
 ROBOT_METADATA = {"loco": loco_metadata, "shield": shield_metadata, "nav": nav_metadata}

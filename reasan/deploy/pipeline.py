@@ -25,11 +25,13 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
-from reasan.artifacts import METADATA_KEY, onnx_session
-from reasan.deploy.metadata import NAV_PROPRIO_LAYOUT, NUM_RAYS, SHIELD_PROPRIO_LAYOUT, sha256_file
+from reasan.artifacts import onnx_session, sha256_file
 from reasan.deploy.policy import OnnxPolicy
 from reasan.errors import ReasanError
-from reasan.policies.frozen import LOCO_COMMAND_LIMITS
+from reasan.interface import (
+    GRID_RANGE_M, GRID_SHAPE, HISTORY_FRAMES, IMU_DIM, LOCO_COMMAND_LIMITS, METADATA_KEY, NAV_PROPRIO_LAYOUT, NUM_RAYS,
+    SHIELD_PROPRIO_LAYOUT,
+)
 
 MODULES = ("estimator", "nav", "shield", "loco")
 """Top to bottom; data flows estimator -> nav -> shield -> loco."""
@@ -39,15 +41,10 @@ RAY_SOURCES = ("gt", "estimator")
 ESTIMATOR_FILE = "estimator.onnx"
 POLICY_FILE = "policy.onnx"
 
-GRID_SHAPE = (30, 180)
-"""LiDAR grid per frame: 30 elevation bins (-5..55 deg) x 180 azimuth bins, metres (empty cells 3.0)."""
-GRID_NORMALIZATION_M = 3.0
-HISTORY = 15
-"""Frames of LiDAR grid and IMU the estimator sees, oldest first."""
 
 _DEFAULT_PROPRIO = {"shield": SHIELD_PROPRIO_LAYOUT, "nav": NAV_PROPRIO_LAYOUT}
 _SOURCE_SIZES = {
-    # loco observation terms (reasan.tasks.loco.ACTOR_OBS_LAYOUT)
+    # loco observation terms (reasan.interface.LOCO_OBS_LAYOUT)
     "base_ang_vel_b": 3, "projected_gravity": 3, "command_lin_vel_xy": 2, "command_ang_vel_z": 1,
     "joint_pos_minus_default": 12, "joint_vel": 12, "last_action": None,
     # shield / nav proprio terms (reasan.deploy.metadata)
@@ -162,7 +159,7 @@ class _Estimator:
                               f"estimator slot needs a model with metadata family 'estimator'")
         inputs = {i.name: i.shape for i in self.session.get_inputs()}
         outputs = {o.name: o.shape for o in self.session.get_outputs()}
-        want_in = {"grid": [1, HISTORY, *GRID_SHAPE], "imu": [1, HISTORY, 6]}
+        want_in = {"grid": [1, HISTORY_FRAMES, *GRID_SHAPE], "imu": [1, HISTORY_FRAMES, IMU_DIM]}
         for name, shape in want_in.items():
             got = inputs.get(name)
             if got is None or len(got) != len(shape) or any(isinstance(d, int) and d != n for d, n in zip(got, shape)):
@@ -175,9 +172,9 @@ class _Estimator:
         if self.metadata.get("history_order", "oldest_first") != "oldest_first":
             raise ReasanError(f"estimator {str(path)!r} expects its history {self.metadata['history_order']}; "
                               f"the pipeline feeds it oldest first")
-        self.grid_scale_m = float(self.metadata.get("grid_scale_m", GRID_NORMALIZATION_M))
-        self.grid = np.zeros((1, HISTORY, *GRID_SHAPE), np.float32)
-        self.imu = np.zeros((1, HISTORY, 6), np.float32)
+        self.grid_scale_m = float(self.metadata.get("grid_scale_m", GRID_RANGE_M))
+        self.grid = np.zeros((1, HISTORY_FRAMES, *GRID_SHAPE), np.float32)
+        self.imu = np.zeros((1, HISTORY_FRAMES, IMU_DIM), np.float32)
         self.empty = True
 
     def reset(self) -> None:
@@ -400,7 +397,7 @@ class Pipeline:
 
     def _run(self, module: str, timings: dict, *inputs: np.ndarray) -> np.ndarray:
         start = time.perf_counter()
-        action = self.policies[module].act_numpy(*inputs)[0]
+        action = self.policies[module].act(*inputs)[0]
         timings[module] = (time.perf_counter() - start) * 1e3
         if not np.isfinite(action).all():
             raise ReasanError(f"the {module} policy produced non-finite outputs; check its model file")

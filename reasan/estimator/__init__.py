@@ -10,8 +10,9 @@ Modules, one job each:
   simulating; ``ShardDataset`` memory-maps them and serves samples with their 15-frame histories;
 * ``trainer``: ``EstimatorTrainCfg`` and ``EstimatorTrainer`` (AdamW, cosine schedule, best/last
   checkpoints, TensorBoard, time budget, resume);
-* ``export``: ONNX (grid, imu -> rays) with metadata, checked against torch;
-* ``cli``: ``train_main(argv)``, the training options of ``reasan-train estimator``.
+* ``export``: ONNX (grid, imu -> rays) with metadata, checked against torch.
+
+The command line (``reasan-train estimator``) is ``reasan.cli.estimator``.
 
 Units: grids and rays are normalised by 3 m (1.0 = 3 m) at the network; shards store grids in metres.
 """

@@ -41,6 +41,7 @@ import torch
 
 from reasan.devices import warp_device
 from reasan.errors import ReasanError
+from reasan.interface import RAY_CLIP_M
 from reasan.paths import MODELS_DIR, resolve_model_path
 from reasan.estimator.dataset import ShardWriter
 from reasan.raycast.fan import LAYER_HEIGHTS_M, MULTI_ORIGINS_XY_M, fan_angles_rad, fan_origins_w
@@ -58,7 +59,7 @@ except ImportError:
 
 PASSTHROUGH = "passthrough"
 """--shield value that uses the input command itself as the safe command (before a shield is trained)."""
-GT_RAY_CLIP_M = 3.0
+
 IMU_NOISE = 0.1
 """U(+-) on projected gravity and on angular velocity (rad/s)."""
 LIDAR_DRIFT_M = 0.03
@@ -390,7 +391,7 @@ class Collector:
         body = self.env.body
         origins_xy = fan_origins_w(body.base_pos_w, body.base_yaw_rad, MULTI_ORIGINS_XY_M, (0.0,))[..., :2]
         dist = cast_gt_fan(origins_xy, body.base_pos_w, body.base_yaw_rad, near)
-        return dist.amin(dim=1).clamp(max=GT_RAY_CLIP_M) / GT_RAY_CLIP_M
+        return dist.amin(dim=1).clamp(max=RAY_CLIP_M) / RAY_CLIP_M
 
     @torch.no_grad()
     def step(self):

@@ -22,13 +22,12 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from reasan.errors import ReasanError
+from reasan.interface import GRID_ELEVATION_BINS, GRID_RANGE_M, HISTORY_FRAMES, IMU_DIM, NUM_RAYS  # noqa: F401 (re-exported)
 
-HISTORY = 15
-ELEVATION_BINS = 30
-NUM_RAYS = 180
-IMU_DIM = 6
-GRID_SCALE_M = 3.0
-"""Grid and ray normalisation: value 1.0 = 3 m."""
+HISTORY = HISTORY_FRAMES
+ELEVATION_BINS = GRID_ELEVATION_BINS
+GRID_SCALE_M = GRID_RANGE_M
+"""Grid and ray normalisation: value 1.0 = 3 m (reasan.interface)."""
 
 FRAME_CHANNELS = 16
 """Channels of each per-frame branch (LiDAR CNN and IMU MLP); the frame encoding has twice this."""

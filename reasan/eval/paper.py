@@ -126,7 +126,7 @@ def run_paper(models_dir: Path, episodes: int, seeds: tuple[int, ...], episode_s
 
 
 def _models_used(systems: list[sc.System]) -> dict[str, str]:
-    from reasan.deploy.metadata import sha256_file
+    from reasan.artifacts import resolve_model_file, sha256_file
 
     seen = {}
     for s in systems:
@@ -134,10 +134,15 @@ def _models_used(systems: list[sc.System]) -> dict[str, str]:
             path = getattr(s, module)
             if path is None or str(path) in seen:
                 continue
-            path = Path(path)
-            files = [path] if path.is_file() else [path / f for f in ("policy.pt", "estimator.pt", "policy.onnx",
-                                                                       "estimator.onnx") if (path / f).is_file()]
-            seen[str(path)] = f"{files[0].name} sha256 {sha256_file(files[0])[:12]}" if files else "?"
+            kind = "estimator" if module == "estimator" else "policy"
+            file = None
+            for form in ("torch", "onnx"):  # the form the batched evaluation runs first
+                try:
+                    file = resolve_model_file(path, kind, form)
+                    break
+                except ReasanError:
+                    continue
+            seen[str(path)] = f"{file.name} sha256 {sha256_file(file)[:12]}" if file else "?"
     return seen
 
 

@@ -48,10 +48,11 @@ from typing import Callable
 import numpy as np
 import torch
 
+from reasan.artifacts import resolve_model_file
 from reasan.errors import ReasanError
 from reasan.eval import metrics
+from reasan.interface import GRID_RANGE_M, GRID_SHAPE, HISTORY_FRAMES, IMU_DIM, NUM_RAYS, RAY_CLIP_M
 from reasan.paths import MODELS_DIR, resolve_model_path
-from reasan.raycast.fan import NUM_RAYS
 from reasan.raycast.fan_torch import cast_fan_single_origin
 from reasan.robots.go2 import go2
 from reasan.scene import layouts
@@ -68,7 +69,6 @@ RAY_SOURCES = ("gt", "estimator")
 OUTCOMES = ("success", "termination", "timeout")
 TERMINATION_REASONS = ("collision", "base_contact", "tilt")
 """What ended a terminated episode (the first that applies, in this order)."""
-RAY_CLIP_M = 3.0
 ROBOT_HALF_EXTENT_M = (0.35, 0.2)
 ROBOT_HEIGHT_M = 0.5
 """The other robots as seen (and touched) by each robot in multirobot: a box of the Go2's footprint."""
@@ -358,18 +358,19 @@ class BatchedEstimator:
     time) or a folder holding estimator.pt / estimator.onnx."""
 
     def __init__(self, path: Path, num_worlds: int):
-        from reasan.deploy.pipeline import GRID_SHAPE, HISTORY
-
         path = Path(path)
-        if path.is_dir():
-            found = [path / f for f in ("estimator.pt", "best.pt", "last.pt", "estimator.onnx") if (path / f).is_file()]
-            if not found:
-                raise ReasanError(f"estimator folder {str(path)!r} holds no estimator.pt, best.pt, last.pt or "
-                                  f"estimator.onnx; {_how('estimator', str(path))}")
-            path = found[0]
+        if path.is_dir():  # torch first: it runs all worlds in one batch
+            try:
+                path = resolve_model_file(path, "estimator", "torch")
+            except ReasanError:
+                try:
+                    path = resolve_model_file(path, "estimator", "onnx")
+                except ReasanError:
+                    raise ReasanError(f"estimator folder {str(path)!r} holds no estimator.pt, best.pt, last.pt or "
+                                      f"estimator.onnx; {_how('estimator', str(path))}") from None
         self.path = path
         self.session = None
-        self.grid_scale_m = RAY_CLIP_M
+        self.grid_scale_m = GRID_RANGE_M
         if path.suffix == ".onnx":
             from reasan.deploy.pipeline import _Estimator
 
@@ -388,8 +389,8 @@ class BatchedEstimator:
             self.model = build_estimator(ckpt["variant"])
             load_weights(self.model, ckpt, ckpt["variant"])
             self.model.eval()
-        self.grid = torch.zeros(num_worlds, HISTORY, *GRID_SHAPE)
-        self.imu = torch.zeros(num_worlds, HISTORY, 6)
+        self.grid = torch.zeros(num_worlds, HISTORY_FRAMES, *GRID_SHAPE)
+        self.imu = torch.zeros(num_worlds, HISTORY_FRAMES, IMU_DIM)
         self.empty = True
 
     def reset(self) -> None:

@@ -28,12 +28,13 @@ from typing import Callable
 
 import torch
 
-from reasan.deploy.policy import Policy, load_policy
+from reasan.deploy.policy import Policy
+from reasan.policies.runners import load_policy
 from reasan.errors import ReasanError
 from reasan.eval import metrics
 from reasan.scene.motion import MotionCfg
 from reasan.tasks.shield import PROPRIO_DIM, ShieldEnv, ShieldEnvCfg
-from reasan.raycast.fan import NUM_RAYS
+from reasan.interface import NUM_RAYS
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 DEFAULT_SHIELD = MODELS_DIR / "shield"

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import torch
 
-from reasan.deploy.policy import Policy, load_policy
+from reasan.deploy.policy import Policy
+from reasan.policies.runners import load_policy
 from reasan.errors import ReasanError
+from reasan.interface import LOCO_COMMAND_LIMITS
 
-LOCO_COMMAND_LIMITS = (2.5, 1.5, 3.0)
-"""|v_x| m/s, |v_y| m/s, |w_z| rad/s accepted from an upper module (the release's clamp)."""
 
 
 def clamp_loco_command(command: torch.Tensor) -> torch.Tensor:

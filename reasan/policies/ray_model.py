@@ -15,7 +15,7 @@ import torch.nn as nn
 from rsl_rl.models import RNNModel
 from tensordict import TensorDict
 
-NUM_RAYS = 180
+from reasan.interface import NUM_RAYS
 
 
 class CircularRayEncoder(nn.Module):

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import torch
 
 from reasan.devices import warp_device
+from reasan.interface import NUM_RAYS
 from reasan.errors import ReasanError
 from reasan.raycast.primitives import ray_box, ray_cylinder
 
@@ -26,8 +27,6 @@ try:
 except ImportError:
     wp = None
 
-NUM_RAYS = 180
-RAY_STEP_DEG = 2.0
 LAYER_HEIGHTS_M = (0.0, 0.1, 0.2)
 """Heights of the three ray layers above the base origin."""
 MULTI_ORIGINS_XY_M = ((0.0, 0.0), (0.3, 0.15), (0.3, -0.15), (-0.4, 0.15), (-0.4, -0.15), (0.3, 0.0), (-0.4, 0.0),

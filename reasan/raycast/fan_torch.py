@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import torch
 
-from reasan.raycast.fan import LAYER_HEIGHTS_M, MISS_DISTANCE_M, NUM_RAYS, FanHits, fan_angles_rad
+from reasan.interface import NUM_RAYS
+from reasan.raycast.fan import LAYER_HEIGHTS_M, MISS_DISTANCE_M, FanHits, fan_angles_rad
 
 _BIG = 1.0e30
 

@@ -16,7 +16,9 @@ import torch
 
 from reasan.errors import ReasanError
 from reasan.geometry import yaw_from_quat
+from reasan.interface import LOCO_OBS_LAYOUT
 from reasan.paths import resolve_model_path
+from reasan.robots.go2 import go2
 from reasan.scene.layouts import ObstacleLayout
 from reasan.sim.kinematic import KinematicSim, ResponseModel
 
@@ -100,26 +102,30 @@ class KinematicBody(Body):
 
 
 def loco_policy_path(loco_model: Path) -> Path:
-    """The file a frozen loco runs from: policy.pt inside a model folder (batched torch is faster than ONNX
-    Runtime for thousands of worlds), else the path as given (a checkpoint, run folder or .onnx)."""
+    """The file a frozen loco runs from: the torch form of a folder (batched torch is faster than ONNX
+    Runtime for thousands of worlds; reasan.artifacts.resolve_model_file), else the path as given."""
+    from reasan.artifacts import resolve_model_file
+
     loco_model = Path(loco_model)
-    if loco_model.is_dir() and (loco_model / "policy.pt").is_file():
-        return loco_model / "policy.pt"
+    if loco_model.is_dir():
+        try:
+            return resolve_model_file(loco_model, "policy", "torch")
+        except ReasanError:
+            pass  # an exported folder with only the ONNX file: load_policy takes it
     return loco_model
 
 
 def check_loco_layout(loco_model: Path) -> None:
     """Raise if the loco model's exported metadata names another joint order or observation layout than ours."""
-    from reasan.deploy.metadata import loco_metadata
+    from reasan.artifacts import onnx_metadata
 
     onnx_path = Path(loco_model) / "policy.onnx" if Path(loco_model).is_dir() else Path(loco_model)
     if onnx_path.suffix != ".onnx" or not onnx_path.is_file():
         return  # a checkpoint: its family and observation size are checked when it loads
-    from reasan.artifacts import onnx_metadata
-
     meta = onnx_metadata(onnx_path)
-    ours = loco_metadata()
-    for key in ("joint_names", "obs_layout"):
+    ours = {"joint_names": list(go2.JOINT_NAMES),
+            "obs_layout": [{"name": name, "size": size, "scale": scale} for name, size, scale in LOCO_OBS_LAYOUT]}
+    for key in ours:
         if key in meta and meta[key] != ours[key]:
             raise ReasanError(f"loco model {str(onnx_path)!r} has {key} {meta[key]} but this task needs {ours[key]}; "
                               f"retrain or re-export the loco policy for this robot")
@@ -134,7 +140,6 @@ class PhysicsBody(Body):
     def __init__(self, num_worlds: int, num_obstacle_slots: int, loco_model: Path, seed: int, backend: str | None,
                  sim_device: str, num_threads: int, domain_rand: bool):
         from reasan.policies.frozen import clamp_loco_command, load_frozen
-        from reasan.robots.go2 import go2
         from reasan.scene.obstacles import ObstaclePool, go2_model_with_obstacles
         from reasan.sim import make_sim
         from reasan.tasks.loco import ACTOR_OBS_DIM, LocoEnv, LocoEnvCfg, go2_pd_joints

@@ -12,6 +12,7 @@ import torch
 from tensordict import TensorDict
 
 from reasan.geometry import quat_from_yaw, quat_rotate_inverse
+from reasan.interface import LOCO_OBS_DIM, LOCO_OBS_LAYOUT
 from reasan.robots.go2 import go2
 from reasan.sim import BatchedSim, make_sim
 from reasan.sim.actuator import joint_targets, smooth_action
@@ -20,17 +21,8 @@ from reasan.tasks import rewards as R
 from reasan.tasks.commands import next_range_fraction, sample_velocity_commands, scale_range, uniform
 from reasan.tasks.env import BatchedEnv
 
-ACTOR_OBS_LAYOUT = (
-    ("base_ang_vel_b", 3, 0.25),
-    ("projected_gravity", 3, 1.0),
-    ("command_lin_vel_xy", 2, 2.0),
-    ("command_ang_vel_z", 1, 0.25),
-    ("joint_pos_minus_default", 12, 1.0),
-    ("joint_vel", 12, 0.05),
-    ("last_action", 12, 1.0),
-)
-"""Actor observation (45) in the release's order: (name, size, scale)."""
-ACTOR_OBS_DIM = sum(size for _, size, _ in ACTOR_OBS_LAYOUT)
+ACTOR_OBS_LAYOUT, ACTOR_OBS_DIM = LOCO_OBS_LAYOUT, LOCO_OBS_DIM
+"""Actor observation (45) in the release's order: (name, size, scale), defined in reasan.interface."""
 CRITIC_EXTRA_LAYOUT = (
     ("base_lin_vel_b", 3, 2.0),
     ("foot_contact", 4, 1.0),
@@ -40,8 +32,6 @@ CRITIC_EXTRA_LAYOUT = (
 )
 """Critic = noise-free actor obs + these (88 in all)."""
 CRITIC_OBS_DIM = ACTOR_OBS_DIM + sum(size for _, size, _ in CRITIC_EXTRA_LAYOUT)
-LOCO_COMMAND_SCALE = (2.0, 2.0, 0.25)
-"""Scales of (v_x, v_y, w_z) in the actor observation; upper modules feed commands through them."""
 
 
 @dataclass

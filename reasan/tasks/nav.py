@@ -26,7 +26,8 @@ from tensordict import TensorDict
 from reasan.errors import ReasanError
 from reasan.paths import resolve_model_path
 from reasan.policies.frozen import LOCO_COMMAND_LIMITS, load_frozen
-from reasan.raycast.fan import LAYER_HEIGHTS_M, NUM_RAYS, fan_angles_rad
+from reasan.interface import NUM_RAYS
+from reasan.raycast.fan import LAYER_HEIGHTS_M, fan_angles_rad
 from reasan.raycast.fan_torch import cast_fan_single_origin
 from reasan.robots.go2 import go2
 from reasan.scene import maze as mz
@@ -194,7 +195,7 @@ def _recorded_loco(shield: Path) -> dict | None:
 
     An exported folder's policy.onnx (or export.json) carries a fingerprint taken at export time; a bare
     checkpoint or policy.pt only its env_cfg's loco_model path, fingerprinted as that path is now."""
-    from reasan.deploy.metadata import module_fingerprint
+    from reasan.artifacts import module_fingerprint
 
     folder = shield if shield.is_dir() else shield.parent
     candidates = [shield] if shield.suffix == ".onnx" else [folder / "policy.onnx", folder / "export.json"]
@@ -209,10 +210,10 @@ def _recorded_loco(shield: Path) -> dict | None:
         if rec is not None:
             return rec
     try:
-        from reasan.train.checkpoint import latest_checkpoint
+        from reasan.artifacts import model_metadata, resolve_model_file
 
-        ckpt = torch.load(latest_checkpoint(loco_policy_path(shield)), map_location="cpu", weights_only=False)
-        path = ((ckpt.get("infos") or {}).get("env_cfg") or {}).get("loco_model")
+        infos = model_metadata(resolve_model_file(loco_policy_path(shield), "policy", "torch"))
+        path = (infos.get("env_cfg") or {}).get("loco_model")
     except Exception:  # noqa: BLE001
         return None
     return None if not path else module_fingerprint(resolve_model_path(path))
@@ -221,7 +222,7 @@ def _recorded_loco(shield: Path) -> dict | None:
 def shield_loco_mismatch(shield_model, loco_model) -> str | None:
     """A message naming both when the shield's metadata says it was trained against other loco weights than
     loco_model; None when they match or the shield records nothing to compare."""
-    from reasan.deploy.metadata import module_fingerprint, sha256_file
+    from reasan.artifacts import module_fingerprint, sha256_file
 
     shield, loco = resolve_model_path(shield_model), resolve_model_path(loco_model)
     rec = _recorded_loco(shield)

@@ -19,7 +19,8 @@ from tensordict import TensorDict
 
 from reasan.errors import ReasanError
 from reasan.policies.frozen import LOCO_COMMAND_LIMITS
-from reasan.raycast.fan import LAYER_HEIGHTS_M, NUM_RAYS, fan_angles_rad
+from reasan.interface import NUM_RAYS
+from reasan.raycast.fan import LAYER_HEIGHTS_M, fan_angles_rad
 from reasan.raycast.fan_torch import cast_fan_single_origin
 from reasan.robots.go2 import go2
 from reasan.scene.layouts import DYNAMIC_HEIGHT_M, DYNAMIC_SHAPES, ObstacleLayout, softchase_static

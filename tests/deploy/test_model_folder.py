@@ -11,7 +11,7 @@ import textwrap
 import pytest
 
 from reasan.cli import export as export_cli
-from reasan.deploy.export import export_run
+from reasan.policies.export import export_run
 from reasan.deploy.model_folder import staging_folder
 from reasan.errors import ReasanError
 
@@ -54,7 +54,7 @@ def test_kill_during_export_leaves_the_old_model_whole(checkpoint_path, tmp_path
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     script = textwrap.dedent(f"""
         import os, signal, torch
-        from reasan.deploy import export
+        from reasan.policies import export
         real = export.rollout_parity
         def parity_then_die(*args, **kwargs):
             real(*args, **kwargs)

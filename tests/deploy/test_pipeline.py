@@ -16,11 +16,12 @@ from rsl_rl.models import RNNModel
 from tensordict import TensorDict
 
 from reasan import config
-from reasan.deploy.export import export_run
+from reasan.policies.export import export_run
 from reasan.artifacts import METADATA_KEY
-from reasan.deploy.metadata import module_fingerprint, sha256_file
+from reasan.artifacts import module_fingerprint, sha256_file
 from reasan.deploy.pipeline import Pipeline, PipelineWarning, Sensors
-from reasan.deploy.policy import OnnxPolicy, TorchPolicy
+
+from reasan.policies.runners import TorchOnnxPolicy, TorchPolicy
 from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg, RayAgentCfg, RayEncoderCfg, RecurrentModelCfg
 from reasan.policies.frozen import clamp_loco_command
@@ -227,7 +228,7 @@ def test_wrong_ray_size_raises(stack):
         pipe.tick(random_sensors(rng, rays=np.ones(90), command=np.zeros(3)))
     with pytest.raises(ReasanError, match="Sensors.rays contains NaN"):
         pipe.tick(random_sensors(rng, rays=np.full(180, np.nan), command=np.zeros(3)))
-    policy = OnnxPolicy(stack["models"] / "shield/policy.onnx")
+    policy = TorchOnnxPolicy(stack["models"] / "shield/policy.onnx")
     with pytest.raises(ReasanError, match=r"input 'ray_obs' expects 180 values .* given shape \(1, 90\)"):
         policy.act(torch.zeros(1, 12), torch.zeros(1, 90))
     with pytest.raises(ReasanError, match=r"takes 2 input\(s\) \(proprio_obs, ray_obs\) but 1 were given"):

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from reasan.deploy.export import PARITY_TOLERANCE, rollout_parity
-from reasan.deploy.policy import build_actor
+from reasan.policies.export import PARITY_TOLERANCE, rollout_parity
+from reasan.policies.runners import build_actor
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 SHIPPED = sorted(p for p in MODELS.glob("*") if (p / "policy.onnx").is_file())

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from reasan.errors import ReasanError
-from reasan.estimator.cli import train_main
+from reasan.cli.estimator import train_main
 from reasan.estimator.dataset import ShardDataset, ShardWriter
 from reasan.estimator.loss import huber_loss
 from reasan.estimator.trainer import EstimatorTrainCfg, EstimatorTrainer

@@ -19,9 +19,9 @@ import torch.nn as nn
 from PIL import Image
 
 from reasan import config
-from reasan.deploy.policy import build_actor
+from reasan.policies.runners import build_actor
 from reasan.cli import play as play_cli
-from reasan.deploy.export import export_run
+from reasan.policies.export import export_run
 from reasan.artifacts import METADATA_KEY
 from reasan.errors import ReasanError
 from reasan.eval import paper, scenarios

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from reasan.deploy.policy import OnnxPolicy
+from reasan.policies.runners import TorchOnnxPolicy
 from reasan.errors import ReasanError
 from reasan.eval import walk
 from reasan.eval.walk import EVAL_CATEGORIES, Segment, run_benchmark, run_tour
@@ -20,7 +20,7 @@ SHORT_TOUR = (
 
 @pytest.fixture
 def policy(exported):
-    return OnnxPolicy(exported / "policy.onnx", batch=1)
+    return TorchOnnxPolicy(exported / "policy.onnx", batch=1)
 
 
 def test_run_tour_returns_result_per_segment(policy):
@@ -53,7 +53,7 @@ def test_run_tour_is_deterministic(policy):
 
 def test_run_benchmark_small(exported):
     episodes = 4
-    policy = OnnxPolicy(exported / "policy.onnx", batch=episodes)
+    policy = TorchOnnxPolicy(exported / "policy.onnx", batch=episodes)
     summary = run_benchmark(policy, episodes=episodes, episode_s=2.0, segment_s=2.0, seed=0)
     assert summary["episodes"] == episodes and summary["episode_s"] == 2.0
     assert 0.0 <= summary["falls_percent"] <= 100.0

@@ -4,7 +4,7 @@ import onnxruntime as ort
 import torch
 from tensordict import TensorDict
 
-from reasan.deploy.export import export_onnx, rollout_parity
+from reasan.policies.export import export_onnx, rollout_parity
 from reasan.policies.ray_model import CircularRayEncoder, RayRNNModel
 
 GAUSSIAN = {"class_name": "rsl_rl.modules.distribution.GaussianDistribution", "init_std": 1.0}

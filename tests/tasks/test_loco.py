@@ -10,8 +10,8 @@ import torch
 
 from reasan.geometry import quat_rotate_inverse
 from reasan.robots.go2 import go2
-from reasan.tasks.loco import (ACTOR_OBS_DIM, ACTOR_OBS_LAYOUT, CRITIC_OBS_DIM, LOCO_COMMAND_SCALE, LocoEnv,
-                               LocoEnvCfg, loco_stage2_cfg)
+from reasan.interface import LOCO_COMMAND_SCALE
+from reasan.tasks.loco import ACTOR_OBS_DIM, ACTOR_OBS_LAYOUT, CRITIC_OBS_DIM, LocoEnv, LocoEnvCfg, loco_stage2_cfg
 from reasan.tasks.registry import TASKS, get_task
 from reasan.errors import ReasanError
 

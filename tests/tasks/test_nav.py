@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from reasan import config
-from reasan.deploy.policy import build_actor
+from reasan.policies.runners import build_actor
 from reasan.deploy.metadata import nav_metadata
 from reasan.policies.agent import RayAgentCfg, RayEncoderCfg, RecurrentModelCfg
 from reasan.tasks.nav import MAZE, SCATTER, NavEnv, NavEnvCfg, ShieldLineageWarning, shield_loco_mismatch

@@ -7,9 +7,12 @@ Numbers follow the REASAN release (see README.md next to this file for sources).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import mujoco
 import numpy as np
+
+if TYPE_CHECKING:  # the constants serve the robot-side runtime, which has no mujoco
+    import mujoco
 
 MJCF_PATH = Path(__file__).with_name("go2.xml")
 
@@ -71,6 +74,8 @@ def action_scales() -> np.ndarray:
 
 
 def load_model() -> mujoco.MjModel:
+    import mujoco
+
     return mujoco.MjModel.from_xml_path(str(MJCF_PATH))
 
 

@@ -16,7 +16,8 @@ import torch
 from reasan.artifacts import METADATA_KEY
 from reasan.deploy.metadata import ROBOT_METADATA
 from reasan.deploy.model_folder import SUMMARY_FILE, check_replaceable, staging_folder, swap_in
-from reasan.deploy.policy import STATE_INPUTS, build_actor
+from reasan.interface import STATE_INPUTS
+from reasan.policies.runners import build_actor
 from reasan.errors import ReasanError
 from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
 

@@ -10,9 +10,10 @@ import onnxruntime as ort
 import pytest
 import torch
 
-from reasan.deploy.export import PARITY_TOLERANCE, export_run, rollout_parity
+from reasan.policies.export import PARITY_TOLERANCE, export_run, rollout_parity
 from reasan.artifacts import METADATA_KEY
-from reasan.deploy.policy import OnnxPolicy, TorchPolicy, build_actor, load_policy
+from reasan.deploy.policy import OnnxPolicy
+from reasan.policies.runners import TorchOnnxPolicy, TorchPolicy, build_actor, load_policy
 from reasan.errors import ReasanError
 from reasan.robots.go2 import go2
 from reasan.tasks.loco import ACTOR_OBS_LAYOUT, LocoEnv
@@ -87,7 +88,7 @@ def test_onnx_and_torch_policies_agree_on_env_rollout(exported, trained_run, mak
 
 
 def test_hidden_state_is_carried(exported):
-    policy = OnnxPolicy(exported / "policy.onnx", batch=1)
+    policy = TorchOnnxPolicy(exported / "policy.onnx", batch=1)
     obs = torch.full((1, 45), 0.5)
     first = policy.act(obs)
     assert np.abs(policy.h).max() > 0
@@ -98,7 +99,7 @@ def test_hidden_state_is_carried(exported):
 
 
 def test_onnx_reset_mask_clears_only_those_rows(exported):
-    policy = OnnxPolicy(exported / "policy.onnx", batch=3)
+    policy = TorchOnnxPolicy(exported / "policy.onnx", batch=3)
     policy.act(torch.randn(3, 45, generator=torch.Generator().manual_seed(0)))
     policy.reset(torch.tensor([False, True, False]))
     assert (policy.h[:, 1] == 0).all() and (policy.c[:, 1] == 0).all()
@@ -115,14 +116,14 @@ def test_torch_policy_reset_after_act(trained_run):
 
 
 def test_policy_input_checks(exported, tmp_path):
-    policy = OnnxPolicy(exported / "policy.onnx", batch=1)
+    policy = TorchOnnxPolicy(exported / "policy.onnx", batch=1)
     with pytest.raises(ReasanError, match="non-finite observation"):
         policy.act(torch.full((1, 45), float("nan")))
     with pytest.raises(ReasanError, match="expects 45 observations but the nav task gives 60"):
         policy.check_obs_dim(60, "the nav task")
     policy.check_obs_dim(45, "the loco task")
     with pytest.raises(ReasanError, match="not found"):
-        OnnxPolicy(tmp_path / "missing.onnx")
+        TorchOnnxPolicy(tmp_path / "missing.onnx")
     with pytest.raises(ReasanError, match="not found"):
         load_policy(tmp_path / "missing_run")
     # an ONNX file without reasan metadata
@@ -130,7 +131,7 @@ def test_policy_input_checks(exported, tmp_path):
     del bare.metadata_props[:]
     onnx.save(bare, str(tmp_path / "bare.onnx"))
     with pytest.raises(ReasanError, match="no reasan metadata"):
-        OnnxPolicy(tmp_path / "bare.onnx")
+        TorchOnnxPolicy(tmp_path / "bare.onnx")
 
 
 def test_export_run_rejects_unknown_family(checkpoint_path, tmp_path):
@@ -167,5 +168,5 @@ def test_onnx_policy_with_two_lstm_layers(tmp_path, make_loco_cfg):
     trainer.save(0)
     summary = export_run(tmp_path / "run", tmp_path / "out")
     assert summary["parity_max_abs_error"] <= PARITY_TOLERANCE  # export itself is fine
-    policy = OnnxPolicy(tmp_path / "out" / "policy.onnx", batch=2)
+    policy = TorchOnnxPolicy(tmp_path / "out" / "policy.onnx", batch=2)
     assert policy.act(torch.zeros(2, 45)).shape == (2, 12)
