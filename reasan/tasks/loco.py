@@ -54,13 +54,19 @@ class CommandCurriculumCfg:
     ending show tracking above ``threshold`` (of the term's maximum), separately for the linear and the
     yaw-rate ranges; at most one step per ``cooldown_s`` of simulated time. The sharp exp(-4 e^2) tracking
     kernels give almost no gradient 1 rad/s from the target, so a policy that starts with the full +-3 rad/s
-    range learns to ignore large yaw commands; growing the range keeps commands within reach."""
+    range learns to ignore large yaw commands; growing the range keeps commands within reach.
+
+    Only episodes that lasted ``min_episode_fraction`` of the episode length count (early falls say nothing
+    about tracking). The gait makes the instantaneous yaw rate swing about its mean, and E[exp(-4 e^2)] of a
+    swing of std s is 1/sqrt(1 + 8 s^2): 0.5 is a swing of 0.6 rad/s, within reach, where 0.75 would already
+    ask for the final accuracy (a CPU run held the yaw range at 0.3 for 500 iterations at 0.54)."""
 
     enabled: bool = True
     start_fraction: float = 0.3
     step: float = 0.1
-    threshold: float = 0.75
+    threshold: float = 0.5
     cooldown_s: float = 20.0
+    min_episode_fraction: float = 0.5
 
 
 @dataclass
@@ -419,6 +425,9 @@ class LocoEnv(BatchedEnv):
         log = {"/curriculum/lin_range_fraction": self.lin_range_fraction,
                "/curriculum/yaw_range_fraction": self.yaw_range_fraction}
         if not cc.enabled or self._curriculum_wait_s > 0.0 or "track_lin_vel_xy_exp" not in self._episode_sums:
+            return log
+        env_ids = env_ids[self.episode_length_buf[env_ids] >= cc.min_episode_fraction * self.max_episode_length]
+        if env_ids.numel() == 0:
             return log
         episode_s = (self.episode_length_buf[env_ids].float() * self.step_dt).clamp(min=self.step_dt)
         per_s = lambda name: float((self._episode_sums[name][env_ids] / episode_s).mean())  # noqa: E731

@@ -51,3 +51,10 @@ def test_loco_curriculum_holds_when_tracking_is_poor():
     for _ in range(20):
         env.step(torch.zeros(4, 12))
     assert env.yaw_range_fraction == 0.3 and env.lin_range_fraction == 0.3
+
+
+def test_loco_curriculum_ignores_episodes_shorter_than_the_minimum():
+    env = _env(start_fraction=0.3, cooldown_s=0.0, threshold=0.0, min_episode_fraction=1.5)  # none is long enough
+    for _ in range(20):
+        env.step(torch.zeros(4, 12))
+    assert env.yaw_range_fraction == 0.3 and env.lin_range_fraction == 0.3
