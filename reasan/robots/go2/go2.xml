@@ -8,7 +8,8 @@
   <default>
     <default class="go2">
       <!-- contype 1 / conaffinity 0: the robot touches the world but not itself (self-collision off). -->
-      <geom contype="1" conaffinity="0" condim="3" priority="1" friction="1.0 0.005 0.0001" group="1"/>
+      <!-- friction 0.725: the centre of the U(0.2, 1.25) training randomisation (README.md: measured choice). -->
+      <geom contype="1" conaffinity="0" condim="3" priority="1" friction="0.725 0.005 0.0001" group="1"/>
       <joint armature="0.01" damping="0" frictionloss="0"/>
       <motor ctrlrange="-23.5 23.5"/>
       <default class="hip">
