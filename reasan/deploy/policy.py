@@ -59,6 +59,8 @@ class Policy:
                                   f"check the sensor inputs")
 
     def _finite(self, x) -> bool:
+        if hasattr(x, "isfinite"):  # a tensor of the simulator side (duck-typed: no torch import here)
+            return bool(x.isfinite().all())
         return bool(np.isfinite(x).all())
 
 
