@@ -101,14 +101,14 @@ def _model_paths(args) -> dict:
 
 
 def run_nav_scenario(args) -> dict:
-    from reasan.eval import scenarios
+    from reasan.eval import report, scenarios, systems as scenario_systems
 
     episodes = NAV_EPISODES if args.episodes is None else args.episodes
-    cfg = scenarios.ScenarioCfg(scenario=args.scenario, episodes=episodes,
+    cfg = scenario_systems.ScenarioCfg(scenario=args.scenario, episodes=episodes,
                                 seeds=tuple(range(args.seed, args.seed + args.seeds)), rays=args.rays,
                                 episode_s=args.episode_s, robots=args.robots, onnx=args.onnx)
-    scenarios.check_cfg(cfg)
-    systems = scenarios.make_systems(args.modules.split(","), args.models_dir, rays=args.rays, **_model_paths(args))
+    scenario_systems.check_cfg(cfg)
+    systems = scenario_systems.make_systems(args.modules.split(","), args.models_dir, rays=args.rays, **_model_paths(args))
     recorder = None
     if args.video is not None:
         from reasan.eval.video import VideoRecorder
@@ -119,7 +119,7 @@ def run_nav_scenario(args) -> dict:
     finally:
         if recorder is not None:
             recorder.close()
-    print(scenarios.format_results(result))
+    print(report.format_results(result))
     if recorder is not None:
         print(f"video (world 0, {systems[0].label}, seed {args.seed}): {args.video}")
     if args.plot is not None:
@@ -129,7 +129,7 @@ def run_nav_scenario(args) -> dict:
         trace = result["traces"][label]
         plots.write_png(args.plot, plots.episode_figure(trace))
         print(f"plot (world 0, {label}, seed {args.seed}: {trace.outcome}): {args.plot}")
-    return scenarios.jsonable(result)
+    return report.jsonable(result)
 
 
 def run_paper(args, argv) -> dict:

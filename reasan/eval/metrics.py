@@ -12,6 +12,8 @@ from collections.abc import Iterable, Mapping, Sequence
 
 OUTCOMES = ("success", "termination", "timeout")
 """Table I episode outcomes (navigation: reached / died / ran out of time)."""
+TERMINATION_REASONS = ("collision", "base_contact", "tilt")
+"""What ended a terminated navigation episode (the first that applies, in this order)."""
 
 
 def percent(flags: Iterable) -> float:
@@ -81,3 +83,47 @@ def format_table(rows: Sequence[tuple[str, Mapping[str, Mapping | float], int]],
     for r in cells:
         lines.append("  ".join([r[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(r[1:], widths[1:])]))
     return "\n".join(lines)
+
+
+# -- navigation scenarios ------------------------------------------------------------------------------
+def _mean(values) -> float:
+    values = [float(v) for v in values if math.isfinite(float(v))]
+    return sum(values) / len(values) if values else math.nan
+
+
+def episode_metrics(r: dict, step_dt: float, multirobot: bool) -> dict[str, float]:
+    """One seed's worlds -> its metrics (rates in % of the stable episodes)."""
+    valid = [i for i, o in enumerate(r["outcome"]) if o != "unstable"]
+    labels = [r["outcome"][i] for i in valid]
+    rates = outcome_percentages(labels, OUTCOMES)
+    exposure = float(r["counted_steps"][valid].sum()) * step_dt if valid else 0.0
+    out = {"success_percent": rates["success"], "termination_percent": rates["termination"],
+           "timeout_percent": rates["timeout"],
+           "collisions_per_min": collisions_per_minute(int(r["collisions"][valid].sum()), exposure),
+           "time_to_goal_s": _mean(r["time_to_goal_s"][valid].tolist()),
+           "min_clearance_m": _mean(r["min_clearance_m"][valid].tolist())}
+    if multirobot:
+        reactions = [d for i in valid for d in r["reaction_m"][i]]
+        out.update({"traversals_per_min": 60.0 * float(r["traversals"][valid].sum()) / exposure if exposure else math.nan,
+                    "robot_collisions": float(r["robot_collisions"][valid].sum()),
+                    "robot_collisions_per_min": collisions_per_minute(
+                        int(r["robot_collisions"][valid].sum()), exposure),
+                    "reactions": float(len(reactions)),
+                    "reaction_distance_m": _mean(reactions),
+                    "reaction_distance_min_m": min(reactions) if reactions else math.nan,
+                    "reaction_distance_max_m": max(reactions) if reactions else math.nan,
+                    "min_robot_distance_m": _mean(r["min_robot_m"][valid].tolist())})
+    for why in TERMINATION_REASONS:
+        out[f"termination_{why}_percent"] = percent(r["reason"][i] == why for i in valid)
+    out["unstable_episodes"] = float(len(r["outcome"]) - len(valid))
+    return out
+
+
+def summarize_finite_seeds(per_seed: list[dict[str, float]]) -> dict[str, dict]:
+    """As summarize_seeds, but a metric's mean and std skip seeds where it is undefined (nan)."""
+    out = {}
+    for key in per_seed[0]:
+        values = [float(entry[key]) for entry in per_seed]
+        mean, std = mean_std([v for v in values if math.isfinite(v)])
+        out[key] = {"mean": mean, "std": std, "per_seed": values}
+    return out

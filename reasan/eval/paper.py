@@ -23,7 +23,9 @@ from typing import Callable
 
 from reasan.errors import ReasanError
 from reasan.eval import metrics
+from reasan.eval import report
 from reasan.eval import scenarios as sc
+from reasan.eval import systems as sy
 from reasan.paths import resolve_model_path
 
 DEFAULT_RESULTS_MD = Path("paper-results.md")
@@ -52,11 +54,11 @@ ESTIMATOR_ROWS = {"REASAN-GRU": "estimator-gru", "REASAN-ConvGRU": "estimator-co
 GT_ROW = "REASAN (GT rays)"
 
 
-def _relabel(system: sc.System, label: str) -> sc.System:
+def _relabel(system: sy.System, label: str) -> sy.System:
     return replace(system, label=label)
 
 
-def table_i_systems(models_dir: Path, labels, **paths) -> tuple[list[sc.System], dict[str, str]]:
+def table_i_systems(models_dir: Path, labels, **paths) -> tuple[list[sy.System], dict[str, str]]:
     """(systems to run, {label: why not run}) for one Table I scenario's rows ``labels``."""
     run, skipped = [], {}
     for label in labels:
@@ -70,13 +72,13 @@ def table_i_systems(models_dir: Path, labels, **paths) -> tuple[list[sc.System],
                 skipped[label] = (f"no model at {folder.name}/ (train it with `reasan-train shield --set env.variant="
                                   f"{variant}`{then}, and `reasan-export RUN --out {folder}`)")
                 continue
-            run.append(_relabel(sc.make_systems(["rea"], models_dir, shield=folder, **paths)[0], label))
+            run.append(_relabel(sy.make_systems(["rea"], models_dir, shield=folder, **paths)[0], label))
         else:
-            run.append(sc.make_systems([label.lower()], models_dir, **paths)[0])
+            run.append(sy.make_systems([label.lower()], models_dir, **paths)[0])
     return run, skipped
 
 
-def table_ii_systems(models_dir: Path, **paths) -> tuple[list[sc.System], dict[str, str]]:
+def table_ii_systems(models_dir: Path, **paths) -> tuple[list[sy.System], dict[str, str]]:
     run, skipped = [], {}
     for label, folder in ESTIMATOR_ROWS.items():
         path = paths.get("estimator") if label == "REASAN" and paths.get("estimator") else Path(models_dir) / folder
@@ -87,7 +89,7 @@ def table_ii_systems(models_dir: Path, **paths) -> tuple[list[sc.System], dict[s
                               f"{variant} --export {path}`)")
             continue
         rest = {k: v for k, v in paths.items() if k != "estimator"}
-        run.append(_relabel(sc.make_systems(["reasan"], models_dir, estimator=path, rays="estimator", **rest)[0], label))
+        run.append(_relabel(sy.make_systems(["reasan"], models_dir, estimator=path, rays="estimator", **rest)[0], label))
     return run, skipped
 
 
@@ -100,32 +102,32 @@ def run_paper(models_dir: Path, episodes: int, seeds: tuple[int, ...], episode_s
     paths = {k: v for k, v in paths.items() if v is not None}
     plan = {name: table_i_systems(models_dir, PAPER_TABLE_I[name], **paths) for name in scenarios}
     hold_systems, hold_skipped = table_ii_systems(models_dir, **paths)
-    gt = _relabel(sc.make_systems(["reasan"], models_dir, **{k: v for k, v in paths.items() if k != "estimator"})[0],
+    gt = _relabel(sy.make_systems(["reasan"], models_dir, **{k: v for k, v in paths.items() if k != "estimator"})[0],
                   GT_ROW)
     base = dict(episodes=episodes, seeds=tuple(seeds), episode_s=episode_s, onnx=onnx)
     out = {"config": {"models_dir": str(models_dir), "episodes": episodes, "seeds": list(seeds),
-                      "episode_s": {n: sc.ScenarioCfg(scenario=n, episode_s=episode_s).duration_s
+                      "episode_s": {n: sy.ScenarioCfg(scenario=n, episode_s=episode_s).duration_s
                                     for n in (*scenarios, "hold")}, "onnx": onnx,
                       "date": datetime.date.today().isoformat()},
            "table_i": {}, "table_ii": {}}
     for name, (systems, skipped) in plan.items():
-        result = sc.run_scenario(sc.ScenarioCfg(scenario=name, **base), systems, progress=progress, keep_trace=False)
+        result = sc.run_scenario(sy.ScenarioCfg(scenario=name, **base), systems, progress=progress, keep_trace=False)
         rows = {label: result["systems"].get(label, {"skipped": skipped.get(label, "")})
                 for label in PAPER_TABLE_I[name]}
         out["table_i"][name] = rows
         if progress is not None:
-            progress(sc.format_results(result))
-    result = sc.run_scenario(sc.ScenarioCfg(scenario="hold", rays="estimator", **base), hold_systems,
+            progress(report.format_results(result))
+    result = sc.run_scenario(sy.ScenarioCfg(scenario="hold", rays="estimator", **base), hold_systems,
                              progress=progress, keep_trace=False)
     rows = {label: result["systems"].get(label, {"skipped": hold_skipped.get(label, "")}) for label in ESTIMATOR_ROWS}
-    ref = sc.run_scenario(sc.ScenarioCfg(scenario="hold", **base), [gt], progress=progress, keep_trace=False)
+    ref = sc.run_scenario(sy.ScenarioCfg(scenario="hold", **base), [gt], progress=progress, keep_trace=False)
     rows[GT_ROW] = ref["systems"][GT_ROW]
     out["table_ii"]["hold"] = rows
     out["models"] = _models_used([*(s for systems, _ in plan.values() for s in systems), *hold_systems, gt])
     return out
 
 
-def _models_used(systems: list[sc.System]) -> dict[str, str]:
+def _models_used(systems: list[sy.System]) -> dict[str, str]:
     from reasan.artifacts import resolve_model_file, sha256_file
 
     seen = {}

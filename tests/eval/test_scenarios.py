@@ -24,8 +24,13 @@ from reasan.cli import play as play_cli
 from reasan.policies.export import export_run
 from reasan.artifacts import METADATA_KEY
 from reasan.errors import ReasanError
-from reasan.eval import paper, scenarios
-from reasan.eval.scenarios import ScenarioCfg, ScenarioWorlds, goal_command, make_systems, run_scenario, scene_batch
+from reasan.eval import paper
+from reasan.eval import report, systems
+from reasan.eval.batched_estimator import BatchedEstimator
+from reasan.eval.metrics import episode_metrics
+from reasan.eval.scenarios import ScenarioWorlds, run_scenario
+from reasan.eval.scene_batch import goal_command, scene_batch
+from reasan.eval.systems import ScenarioCfg, make_systems
 from reasan.paths import MODELS_DIR
 from reasan.policies.agent import RayAgentCfg, RayEncoderCfg, RecurrentModelCfg
 
@@ -90,7 +95,7 @@ def models(tmp_path_factory):
 
 # -- scenes and commands (no physics) ---------------------------------------------------------------------
 def test_scene_batches():
-    for name in scenarios.SCENARIOS:
+    for name in systems.SCENARIOS:
         sb = scene_batch(ScenarioCfg(scenario=name, episodes=3), seed=4)
         again = scene_batch(ScenarioCfg(scenario=name, episodes=3), seed=4)
         assert torch.equal(sb.layout.center_xy_m, again.layout.center_xy_m) and torch.equal(sb.yaw0, again.yaw0)
@@ -139,7 +144,7 @@ def test_batched_estimator_history(tmp_path):
 
     path = tmp_path / "estimator.pt"
     torch.save({"variant": "gru", "model": build_estimator("gru").state_dict(), "metadata": {}}, path)
-    est = scenarios.BatchedEstimator(tmp_path, num_worlds=2)  # the folder: estimator.pt, torch, batched
+    est = BatchedEstimator(tmp_path, num_worlds=2)  # the folder: estimator.pt, torch, batched
     grav, gyro = torch.tensor([[0.0, 0.0, -1.0]] * 2), torch.zeros(2, 3)
     rays = est(torch.full((2, 30, 180), 1.5), grav, gyro)
     assert rays.shape == (2, 180) and torch.isfinite(rays).all()
@@ -150,11 +155,11 @@ def test_batched_estimator_history(tmp_path):
     empty = tmp_path / "none"
     empty.mkdir()
     with pytest.raises(ReasanError, match="holds no estimator"):
-        scenarios.BatchedEstimator(empty, 1)
+        BatchedEstimator(empty, 1)
 
 
 # -- episodes -------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("name,rays", [(n, "gt") for n in scenarios.SCENARIOS] + [("hold", "estimator")])
+@pytest.mark.parametrize("name,rays", [(n, "gt") for n in systems.SCENARIOS] + [("hold", "estimator")])
 def test_five_second_episode_of_each_scenario(models, name, rays):
     cfg = ScenarioCfg(scenario=name, episodes=1, episode_s=5.0, rays=rays)
     result = run_scenario(cfg, make_systems(["reasan"], models, rays=rays))
@@ -166,9 +171,9 @@ def test_five_second_episode_of_each_scenario(models, name, rays):
         assert {"robot_collisions", "reaction_distance_m", "min_robot_distance_m", "traversals_per_min"} <= set(stats)
     trace = result["traces"]["REASAN"].arrays()
     assert trace["rays"].shape[1] == 180 and len(trace["t"]) <= 250 and trace["active"][0]
-    text = scenarios.format_results(result)
+    text = report.format_results(result)
     assert text.startswith(f"{name}:") and "REASAN" in text and "succ %" in text
-    doc = scenarios.jsonable(result)
+    doc = report.jsonable(result)
     assert json.loads(json.dumps(doc))["systems"]["REASAN"].keys() == stats.keys()
 
 
@@ -191,7 +196,7 @@ def test_multirobot_head_on_collide_without_shield(models):
     slot = sb.num_static + sb.num_dynamic
     assert torch.allclose(worlds.layout.center_xy_m[0, slot], sb.offset_xy[1] - sb.offset_xy[0], atol=0.05)
     r = worlds.run()
-    m = scenarios.episode_metrics(r, worlds.step_dt, multirobot=True)
+    m = episode_metrics(r, worlds.step_dt, multirobot=True)
     assert m["robot_collisions"] >= 1 and m["min_robot_distance_m"] < 1.0
     assert m["reactions"] == 0.0 and math.isnan(m["reaction_distance_m"])  # pass-through never deviates
 
@@ -228,7 +233,7 @@ def test_paper_writes_results_md(models, tmp_path, capsys):
 
 def test_errors(models, tmp_path, capsys, cli_error):
     msg = cli_error(play_cli.main, ["scasprse"])
-    assert all(n in msg for n in ("valid scenarios", *scenarios.SCENARIOS, "paper"))
+    assert all(n in msg for n in ("valid scenarios", *systems.SCENARIOS, "paper"))
     partial = tmp_path / "models"
     shutil.copytree(models, partial, ignore=shutil.ignore_patterns("nav", "estimator"))
     msg = cli_error(play_cli.main, ["maze", "--models-dir", str(partial)])
@@ -242,4 +247,4 @@ def test_errors(models, tmp_path, capsys, cli_error):
     assert "valid --modules" in cli_error(play_cli.main, ["hold", "--models-dir", str(models), "--modules", "rea,foo"])
     assert "at least 2 robots" in cli_error(play_cli.main, ["multirobot", "--models-dir", str(models), "--robots", "1"])
     with pytest.raises(ReasanError, match="valid scenarios"):
-        scenarios.check_cfg(ScenarioCfg(scenario="nowhere"))
+        systems.check_cfg(ScenarioCfg(scenario="nowhere"))

@@ -1,0 +1,142 @@
+"""Which systems a navigation scenario runs and from which model files, and the scenario's settings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from reasan.errors import ReasanError
+from reasan.paths import MODELS_DIR, resolve_model_path
+
+SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot")
+EPISODE_S = {"scasparse": 15.0, "scadense": 15.0, "maze": 30.0, "dymaze": 30.0, "hold": 15.0, "multirobot": 30.0}
+REASAN, REA, PASS_THROUGH, END2END = "REASAN", "REA", "pass-through", "End2End"
+MODULE_NAMES = {"reasan": REASAN, "rea": REA, "pass-through": PASS_THROUGH, "passthrough": PASS_THROUGH,
+                "end2end": END2END}
+"""--modules names (case-insensitive) -> system labels."""
+RAY_SOURCES = ("gt", "estimator")
+
+
+@dataclass
+class ScenarioCfg:
+    scenario: str = "scasparse"
+    episodes: int = 10
+    """Episodes per seed (parallel worlds; multirobot: episodes x robots worlds)."""
+    seeds: tuple[int, ...] = (0,)
+    rays: str = "gt"
+    episode_s: float | None = None
+    """None: EPISODE_S[scenario]."""
+    goal_radius_m: float = 1.0
+    goal_speed_m_s: float = 1.5
+    goal_lateral_m_s: float = 1.0
+    goal_backward_m_s: float = 1.0
+    goal_yaw_gain: float = 1.5
+    goal_max_yaw_rate_rad_s: float = 1.5
+    obstacle_speed_m_s: tuple[float, float] = (0.5, 1.5)
+    """U(a, b) per leg (the release's play speeds)."""
+    termination_force_n: float = 1.0
+    base_contact_n: float = 1.0
+    min_upright_gravity_z: float = 0.75
+    robots: int = 2
+    multirobot_length_m: float = 8.0
+    domain_rand: bool = True
+    num_threads: int = 1
+    pool_static: int = 128
+    pool_radius_m: float = 8.0
+    pool_refresh_s: float = 0.5
+    """MuJoCo holds each world's nearest pool_static static obstacles within pool_radius_m, re-picked this often
+    (mazes have ~775 wall boxes); the rays always see every obstacle."""
+    nearest_for_rays: int = 32
+    reaction_threshold_m_s: float = 0.3
+    """multirobot: a reaction starts when |shield output - input command| (xy) rises above this."""
+    onnx: bool = False
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.episode_s if self.episode_s is not None else EPISODE_S[self.scenario])
+
+
+@dataclass
+class System:
+    """One row of the tables: which modules run and from which files (resolved paths or None)."""
+
+    label: str
+    top: str
+    """"nav" (the nav policy) or "goal" (the goal-direction command)."""
+    loco: Path
+    shield: Path | None = None
+    nav: Path | None = None
+    estimator: Path | None = None
+
+
+def _how(module: str, folder: str) -> str:
+    return {"loco": f"train one with `reasan-train loco` (then loco-stage2 --resume) and export it with "
+                    f"`reasan-export RUN --out {folder}`",
+            "shield": f"train one with `reasan-train shield`, then `reasan-train shield-stage2 --resume RUN`, and "
+                      f"export it with `reasan-export RUN --out {folder}`",
+            "nav": f"train one with `reasan-train nav` and export it with `reasan-export RUN --out {folder}`",
+            "estimator": f"collect data with `reasan-train estimator --collect --out DATA`, then train and export it "
+                         f"with `reasan-train estimator --data DATA --export {folder}`",
+            }[module]
+
+
+def require(module: str, path: Path | str | None, who: str, option: str) -> Path:
+    """The resolved model path, or a one-line ReasanError naming the module and how to get it."""
+    path = resolve_model_path(path if path is not None else MODELS_DIR / module)
+    if not path.exists():
+        raise ReasanError(f"{who} needs the {module} module: no model at {str(path)!r}; {_how(module, str(path))}, "
+                          f"or pass {option} PATH")
+    return path
+
+
+def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None, nav=None, estimator=None,
+                 rays: str = "gt") -> list[System]:
+    """Systems for ``modules`` (names of MODULE_NAMES); every model they need must exist (ReasanError
+    naming the missing module and how to get it otherwise)."""
+    models_dir = Path(models_dir) if models_dir is not None else MODELS_DIR
+    if rays not in RAY_SOURCES:
+        raise ReasanError(f"--rays {rays!r}; valid: {', '.join(RAY_SOURCES)}")
+    labels = []
+    for name in modules:
+        label = MODULE_NAMES.get(str(name).strip().lower())
+        if label is None:
+            raise ReasanError(f"unknown module set {name!r}; valid --modules: reasan, rea, pass-through, end2end")
+        if label not in labels:
+            labels.append(label)
+    if not labels:
+        raise ReasanError("--modules is empty; valid: reasan, rea, pass-through, end2end")
+    loco_path = require("loco", loco or models_dir / "loco", "every system", "--loco")
+    systems = []
+    for label in labels:
+        if label == END2END:
+            path = resolve_model_path(models_dir / "end2end")
+            where = f"no model at {str(path)!r}" if not path.exists() else f"{str(path)!r} exists, but"
+            raise ReasanError(f"End2End: {where} this version has no end-to-end task that trains or runs one "
+                              f"(`reasan-train --help` lists the tasks); run reasan, rea or pass-through")
+        est = None
+        if rays == "estimator" and label != PASS_THROUGH:
+            est = require("estimator", estimator or models_dir / "estimator", f"--rays estimator ({label})",
+                          "--estimator")
+        if label == REASAN:
+            systems.append(System(label, "nav", loco_path,
+                                  require("shield", shield or models_dir / "shield", "REASAN", "--shield"),
+                                  require("nav", nav or models_dir / "nav", "REASAN", "--nav"), est))
+        elif label == REA:
+            systems.append(System(label, "goal", loco_path,
+                                  require("shield", shield or models_dir / "shield", "REA", "--shield"), None, est))
+        else:
+            systems.append(System(label, "goal", loco_path))
+    return systems
+
+
+def check_cfg(cfg: ScenarioCfg) -> None:
+    if cfg.scenario not in SCENARIOS:
+        raise ReasanError(f"unknown scenario {cfg.scenario!r}; valid scenarios: {', '.join(SCENARIOS)}")
+    if cfg.episodes < 1 or not cfg.seeds:
+        raise ReasanError(f"--episodes and --seeds must be at least 1 (got {cfg.episodes} and {len(cfg.seeds)})")
+    if cfg.rays not in RAY_SOURCES:
+        raise ReasanError(f"--rays {cfg.rays!r}; valid: {', '.join(RAY_SOURCES)}")
+    if cfg.scenario == "multirobot" and cfg.robots < 2:
+        raise ReasanError(f"multirobot needs at least 2 robots (got --robots {cfg.robots})")
+    if cfg.duration_s <= 0:
+        raise ReasanError(f"--episode-s must be positive (got {cfg.episode_s})")
