@@ -121,7 +121,7 @@ class ScenarioWorlds:
             self.pipelines = [self._pipeline() for _ in range(n)]
         else:
             if system.shield is not None:
-                from reasan.tasks.nav import ShieldedBody
+                from reasan.tasks.shielded_body import ShieldedBody
 
                 self.body = ShieldedBody(self.inner, system.shield, n, loco_model=system.loco)
             if system.top == "nav":
@@ -211,7 +211,7 @@ class ScenarioWorlds:
             self.layout.yaw_rad[w, slots] = yaw[others]
 
     def _pool_layout(self) -> ObstacleLayout:
-        from reasan.tasks.nav import obstacle_gaps, take_slots
+        from reasan.scene.slots import obstacle_gaps, take_slots
 
         lay, sc = self.layout, self.scene
         moving = take_slots(lay, self.moving_slots.expand(self.num_envs, -1))
@@ -248,7 +248,7 @@ class ScenarioWorlds:
     def _sense(self) -> None:
         """GT rays (1 origin x 3 layers, min, clip 3 m, / 3, noise-free) against each world's nearest obstacles,
         clearance (base origin to the nearest footprint), and the estimator's rays where it runs."""
-        from reasan.tasks.nav import obstacle_gaps, take_slots
+        from reasan.scene.slots import obstacle_gaps, take_slots
 
         b, lay = self.inner, self.layout
         pos, yaw = b.base_pos_w.cpu(), b.base_yaw_rad.cpu()

@@ -13,34 +13,26 @@ so each world's layout, goal and guidance grid are shifted by -spawn.
 
 from __future__ import annotations
 
-import json
 import math
-import warnings
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
-import numpy as np
 import torch
 from tensordict import TensorDict
 
 from reasan.errors import ReasanError
-from reasan.paths import resolve_model_path
-from reasan.policies.frozen import LOCO_COMMAND_LIMITS, load_frozen
-from reasan.interface import NUM_RAYS
+from reasan.interface import LOCO_COMMAND_LIMITS, NUM_RAYS
 from reasan.raycast.fan import LAYER_HEIGHTS_M, fan_angles_rad
 from reasan.raycast.fan_torch import cast_fan_single_origin
 from reasan.robots.go2 import go2
-from reasan.scene import maze as mz
-from reasan.scene.guidance import BatchedGuidance, occupancy_grid
-from reasan.scene.layouts import (BOX, DYNAMIC_HEIGHT_M, DYNAMIC_SHAPES, ObstacleLayout, _grid_cells, maze_layout,
-                                  maze_origin_xy, scatter)
+from reasan.scene.layouts import BOX, DYNAMIC_HEIGHT_M, DYNAMIC_SHAPES, ObstacleLayout
 from reasan.scene.motion import MotionCfg, PingPong
+from reasan.scene.slots import obstacle_gaps, take_rows, take_slots
 from reasan.tasks import rewards as R
-from reasan.tasks.bodies import Body, Contacts, loco_policy_path
 from reasan.tasks.commands import uniform
 from reasan.tasks.env import BatchedEnv
+from reasan.tasks.nav_scenes import NavSceneCfg, maze_bank, scatter_bank
 from reasan.tasks.ray_task import FIDELITIES, RaySensing, RayTaskCfg, make_body
-from reasan.tasks.shield import PROPRIO_DIM as SHIELD_PROPRIO_DIM
+from reasan.tasks.shielded_body import ShieldedBody, missing_shield_check
 
 PROPRIO_DIM = 11
 PRIV_DIM = 5
@@ -109,44 +101,6 @@ class NavCurriculumCfg:
 
 
 @dataclass
-class NavSceneCfg:
-    scatter_fraction: float = 0.5
-    """The first ceil(fraction * N) worlds are Scatter, the rest Maze (fixed per world)."""
-    scatter_bank_size: int = 64
-    maze_bank_size: int = 64
-    """Distinct static layouts per env type (seeded; mazes are slow to generate)."""
-    pairs_per_layout: int = 8
-    """(spawn, goal) pairs per bank layout, each with its own guidance field; a reset draws one pair."""
-    scatter_area_m: float = 21.25
-    scatter_cell_m: float = 1.25
-    scatter_wall_prob: float = 0.3
-    scatter_goal_dist_m: tuple[float, float] = (0.5, 7.0)
-    """Straight spawn-goal distance of Scatter pairs (both free cell centres; the goal is not the spawn)."""
-    spawn_clear_m: float = 0.45
-    """A Scatter cell centre is free when no pillar is this close (the robot fits at any heading)."""
-    scatter_guidance_subcells: int = 5
-    """Scatter guidance cell = scatter_cell_m / this (odd: cell centres stay grid-cell centres); 0.25 m."""
-    scatter_guidance_inflate_m: float = 0.15
-    """Occupied guidance cells: centre within this of a pillar (about the robot's half width)."""
-    maze_rows: int = mz.DEFAULT_ROWS
-    maze_cols: int = mz.DEFAULT_COLS
-    maze_cell_m: float = mz.DEFAULT_CELL_M
-    maze_min_path_cells: int = mz.DEFAULT_MIN_PATH_CELLS
-    maze_max_path_cells: int = mz.DEFAULT_MAX_PATH_CELLS
-    goal_jitter_m: float = 0.25
-    """U(+-) per axis per reset."""
-    nearest_for_rays: int = 32
-    """Rays and footprint contacts use each world's this-many nearest obstacles (exact footprint distance):
-    exact for the 3 m actor rays; in Scatter about 10 % of the 6 m critic rays miss a pillar beyond ~3.5 m."""
-    physics_static_radius_m: float = 8.0
-    physics_max_static: int = 128
-    """Physics only: the MuJoCo pool holds the nearest physics_max_static static obstacles within
-    physics_static_radius_m of the spawn (+ the moving ones); rays still see every obstacle."""
-    dynamic_shape: int = -1
-    """>= 0 gives every moving obstacle this DYNAMIC_SHAPES entry."""
-
-
-@dataclass
 class NavEnvCfg(RayTaskCfg):
     shield_model: str = "models/shield"
     """The frozen shield: a model folder (policy.pt preferred), policy.pt, checkpoint or .onnx."""
@@ -160,281 +114,12 @@ class NavEnvCfg(RayTaskCfg):
     motion: MotionCfg = field(default_factory=MotionCfg)
 
 
-def missing_shield_check(shield_model) -> Path:
-    """The shield model's resolved path; a one-line error naming how to get one when it is missing."""
-    path = resolve_model_path(shield_model)
-    if not path.exists():
-        raise ReasanError(f"shield model {str(path)!r} not found; train one with reasan-train shield and export it "
-                          f"(reasan-export RUN --out models/shield), or set env.shield_model")
-    return path
-
-
 def check_cfg(cfg: NavEnvCfg) -> None:
     missing_shield_check(cfg.shield_model)  # before the scene banks take seconds to build
     if cfg.fidelity not in FIDELITIES:
         raise ReasanError(f"env.fidelity={cfg.fidelity!r}; valid: {', '.join(FIDELITIES)}")
     if cfg.scene.scatter_guidance_subcells < 1 or cfg.scene.scatter_guidance_subcells % 2 == 0:
         raise ReasanError(f"env.scene.scatter_guidance_subcells={cfg.scene.scatter_guidance_subcells}; use an odd number")
-
-
-# -- the shield in the loop -----------------------------------------------------------------------------
-
-
-class ShieldLineageWarning(UserWarning):
-    """The frozen shield was trained against another loco model than the one it drives here."""
-
-
-def _onnx_metadata(path: Path) -> dict:
-    from reasan.artifacts import onnx_metadata
-
-    return onnx_metadata(path)
-
-
-def _recorded_loco(shield: Path) -> dict | None:
-    """{path, sha256, ...} of the loco model a shield records it was trained against, or None if it records none.
-
-    An exported folder's policy.onnx (or export.json) carries a fingerprint taken at export time; a bare
-    checkpoint or policy.pt only its env_cfg's loco_model path, fingerprinted as that path is now."""
-    from reasan.artifacts import module_fingerprint
-
-    folder = shield if shield.is_dir() else shield.parent
-    candidates = [shield] if shield.suffix == ".onnx" else [folder / "policy.onnx", folder / "export.json"]
-    for file in candidates:
-        if not file.is_file():
-            continue
-        try:
-            meta = _onnx_metadata(file) if file.suffix == ".onnx" else json.loads(file.read_text())
-        except Exception:  # noqa: BLE001  a foreign file: fall through to the checkpoint
-            continue
-        rec = (meta.get("lower_modules") or {}).get("loco")
-        if rec is not None:
-            return rec
-    try:
-        from reasan.artifacts import model_metadata, resolve_model_file
-
-        infos = model_metadata(resolve_model_file(loco_policy_path(shield), "policy", "torch"))
-        path = (infos.get("env_cfg") or {}).get("loco_model")
-    except Exception:  # noqa: BLE001
-        return None
-    return None if not path else module_fingerprint(resolve_model_path(path))
-
-
-def shield_loco_mismatch(shield_model, loco_model) -> str | None:
-    """A message naming both when the shield's metadata says it was trained against other loco weights than
-    loco_model; None when they match or the shield records nothing to compare."""
-    from reasan.artifacts import module_fingerprint, sha256_file
-
-    shield, loco = resolve_model_path(shield_model), resolve_model_path(loco_model)
-    rec = _recorded_loco(shield)
-    if rec is None:
-        return None
-    ours = module_fingerprint(loco)
-    folder = loco if loco.is_dir() else loco.parent
-    shas = {ours.get("sha256")} | {sha256_file(folder / n) for n in ("policy.onnx", "policy.pt") if (folder / n).is_file()}
-    shas.discard(None)
-    if rec.get("sha256") is not None:
-        if rec["sha256"] in shas:
-            return None
-        return (f"shield model {str(shield)!r} was trained against loco {rec.get('path')!r} (task {rec.get('task')}, "
-                f"iteration {rec.get('iteration')}, sha256 {rec['sha256'][:12]}) but env.loco_model is {str(loco)!r} "
-                f"(sha256 {str(ours.get('sha256'))[:12]}); the pair is untested")
-    if rec.get("path") and resolve_model_path(rec["path"]).resolve() != loco.resolve():
-        return (f"shield model {str(shield)!r} was trained against loco {rec['path']!r} (missing, cannot be verified) "
-                f"but env.loco_model is {str(loco)!r}")
-    return None
-
-
-class ShieldedBody(Body):
-    """The frozen shield over an inner Body: ``step(nav_command)`` feeds the shield [gyro x 0.25, gravity,
-    nav command (raw), previous shield action] (noise-free) and the rays last given to ``set_rays`` (the nav
-    policy's noisy actor rays), then walks the inner body under the shield's output (which the inner body
-    clamps to the loco limits). ``shield_action`` (N, 3) is the last raw shield output.
-
-    State tensors (base_pos_w, ...) are the inner body's; other attributes (pool, loco, ...) forward to it."""
-
-    def __init__(self, inner: Body, shield_model, num_worlds: int, loco_model=None):
-        self.inner = inner
-        self.sim = inner.sim
-        dev = inner.sim.device
-        path = missing_shield_check(shield_model)
-        self.shield = load_frozen(loco_policy_path(path), "shield", num_worlds, device=dev)
-        self.shield.check_obs_dim(SHIELD_PROPRIO_DIM + NUM_RAYS, "the shield inside the nav task")
-        if hasattr(self.shield, "check_finite"):
-            self.shield.check_finite = False  # rays and proprio are finite by construction; skip the sync
-        if loco_model is not None:
-            message = shield_loco_mismatch(path, loco_model)
-            if message:
-                warnings.warn(message, ShieldLineageWarning, stacklevel=2)
-        self.rays = torch.ones(num_worlds, NUM_RAYS, device=dev)
-        self.nav_command = torch.zeros(num_worlds, 3, device=dev)
-        self.shield_action = torch.zeros(num_worlds, 3, device=dev)
-
-    def __getattr__(self, name):
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
-
-    base_pos_w = property(lambda self: self.inner.base_pos_w)
-    base_yaw_rad = property(lambda self: self.inner.base_yaw_rad)
-    base_lin_vel_b = property(lambda self: self.inner.base_lin_vel_b)
-    base_ang_vel_b = property(lambda self: self.inner.base_ang_vel_b)
-    projected_gravity = property(lambda self: self.inner.projected_gravity)
-
-    def set_rays(self, rays: torch.Tensor) -> None:
-        """The (N, 180) normalised rays the shield sees at the next step."""
-        self.rays = rays
-
-    def shield_proprio(self) -> torch.Tensor:
-        """(N, 12) noise-free: gyro x 0.25, projected gravity, the nav command (raw), previous shield action."""
-        return torch.cat([self.base_ang_vel_b * 0.25, self.projected_gravity, self.nav_command, self.shield_action], dim=1)
-
-    def reset(self, world_ids, yaw_rad):
-        self.inner.reset(world_ids, yaw_rad)
-        self.shield.reset(world_ids)
-        self.nav_command[world_ids] = 0.0
-        self.shield_action[world_ids] = 0.0
-
-    def step(self, command):
-        self.nav_command.copy_(command)
-        self.shield_action.copy_(self.shield.act(self.shield_proprio(), self.rays))
-        return self.inner.step(self.shield_action)
-
-    def write_obstacles(self, world_ids, layout):
-        self.inner.write_obstacles(world_ids, layout)
-
-    def move_obstacles(self, slots, center_xy_m, yaw_rad):
-        self.inner.move_obstacles(slots, center_xy_m, yaw_rad)
-
-    def contacts(self, layout) -> Contacts:
-        return self.inner.contacts(layout)
-
-
-# -- scene banks ----------------------------------------------------------------------------------------
-
-
-@dataclass
-class SceneBank:
-    """Static layouts of one env type and their (spawn, goal) pairs, each pair with a guidance entry.
-
-    layout (L, S) in the layout frame; pair_layout (E,) long; spawn_xy / goal_xy (E, 2) m, layout frame;
-    guidance: BatchedGuidance of E entries (layout frame)."""
-
-    layout: ObstacleLayout
-    pair_layout: torch.Tensor
-    spawn_xy: torch.Tensor
-    goal_xy: torch.Tensor
-    guidance: BatchedGuidance
-
-    @property
-    def num_pairs(self) -> int:
-        return int(self.pair_layout.numel())
-
-    def padded(self, num_static: int) -> "SceneBank":
-        extra = num_static - self.layout.max_obstacles
-        if extra > 0:
-            self.layout = ObstacleLayout.cat_slots([self.layout, ObstacleLayout.empty(self.layout.num_worlds, extra)])
-        return self
-
-    def to(self, device) -> "SceneBank":
-        return SceneBank(self.layout.to(device), self.pair_layout.to(device), self.spawn_xy.to(device),
-                         self.goal_xy.to(device), self.guidance.to(device))
-
-
-def scatter_bank(cfg: NavSceneCfg, seed: int, device="cpu") -> SceneBank:
-    """Scatter layouts, (spawn, goal) pairs among free cell centres within scatter_goal_dist_m, and guidance
-    over an occupancy grid of scatter_cell_m / scatter_guidance_subcells cells (computed on ``device``)."""
-    n, p = cfg.scatter_bank_size, cfg.pairs_per_layout
-    static = scatter(n, seed, cell_m=cfg.scatter_cell_m, area_m=cfg.scatter_area_m, num_dynamic_max=0,
-                     wall_prob=cfg.scatter_wall_prob)
-    cells = _grid_cells(cfg.scatter_area_m, cfg.scatter_cell_m)
-    lo = -0.5 * cells * cfg.scatter_cell_m
-    ticks = lo + (np.arange(cells) + 0.5) * cfg.scatter_cell_m
-    cx, cy = np.meshgrid(ticks, ticks)
-    centres = np.stack([cx.ravel(), cy.ravel()], axis=-1)  # (C, 2)
-    work = static.to(device)
-    free = (work.signed_distance(torch.as_tensor(centres, dtype=torch.float32)) > cfg.spawn_clear_m).cpu().numpy()
-    rng = np.random.default_rng(seed + 7919)
-    dist = np.hypot(*(centres[:, None] - centres[None]).transpose(2, 0, 1))  # (C, C)
-    ok_dist = (dist >= cfg.scatter_goal_dist_m[0]) & (dist <= cfg.scatter_goal_dist_m[1])
-    lay_idx, spawn_c, goal_c = [], [], []
-    for i in range(n):  # bank-time only
-        ok = free[i][:, None] & free[i][None, :] & ok_dist
-        starts = np.nonzero(ok.any(axis=1))[0]
-        if starts.size == 0:
-            raise ReasanError("a Scatter layout has no free (spawn, goal) pair; lower env.scene.scatter_wall_prob")
-        s = rng.choice(starts, size=p)
-        g = np.array([rng.choice(np.nonzero(ok[k])[0]) for k in s])
-        lay_idx.append(np.full(p, i)), spawn_c.append(s), goal_c.append(g)
-    lay_idx, spawn_c, goal_c = (np.concatenate(a) for a in (lay_idx, spawn_c, goal_c))
-    sub = cfg.scatter_guidance_subcells
-    g_cell = cfg.scatter_cell_m / sub
-    side = cells * sub
-    occ = occupancy_grid(work, g_cell, (lo, lo), (side, side), inflate_m=cfg.scatter_guidance_inflate_m)
-    occ = occ[lay_idx].copy()
-    goal_xy = centres[goal_c]
-    goal_cell = np.floor((goal_xy[:, ::-1] - lo) / g_cell).astype(np.int64)  # (row from y, col from x)
-    occ[np.arange(occ.shape[0]), goal_cell[:, 0], goal_cell[:, 1]] = False  # a cell centre is free by construction
-    guidance = BatchedGuidance.build(occ, goal_cell, g_cell, (lo, lo))
-    f32 = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
-    return SceneBank(static, torch.as_tensor(lay_idx), f32(centres[spawn_c]), f32(goal_xy), guidance)
-
-
-def maze_bank(cfg: NavSceneCfg, seed: int) -> SceneBank:
-    """Mazes of maze_layout; pairs_per_layout (spawn, goal) cells per maze with maze_layout's path-length
-    constraints (its own pair first); guidance over the maze cells with the walls blocking moves."""
-    n, p = cfg.maze_bank_size, cfg.pairs_per_layout
-    rows, cols, cell = cfg.maze_rows, cfg.maze_cols, cfg.maze_cell_m
-    layout, spawn, goal, walls = maze_layout(n, seed, rows=rows, cols=cols, cell_m=cell,
-                                             min_path_cells=cfg.maze_min_path_cells,
-                                             max_path_cells=cfg.maze_max_path_cells)
-    origin = np.asarray(maze_origin_xy(rows, cols, cell))
-    to_cell = lambda xy: np.floor((np.asarray(xy)[:, ::-1] - origin[::-1]) / cell).astype(np.int64)  # noqa: E731
-    h = np.stack([w[0] for w in walls])
-    v = np.stack([w[1] for w in walls])
-    spawn_c, goal_c = [to_cell(spawn)], [to_cell(goal)]
-    if p > 1:
-        s, g = mz.sample_spawn_goals(np.repeat(h, p - 1, axis=0), np.repeat(v, p - 1, axis=0),
-                                     np.random.default_rng(seed + 104729), cfg.maze_min_path_cells,
-                                     cfg.maze_max_path_cells)
-        spawn_c.append(s), goal_c.append(g)
-    # entry order: maze-major (maze i's pairs are i*p ... i*p + p - 1)
-    spawn_c = np.concatenate([spawn_c[0][:, None]] + ([spawn_c[1].reshape(n, p - 1, 2)] if p > 1 else []), axis=1)
-    goal_c = np.concatenate([goal_c[0][:, None]] + ([goal_c[1].reshape(n, p - 1, 2)] if p > 1 else []), axis=1)
-    spawn_c, goal_c = spawn_c.reshape(-1, 2), goal_c.reshape(-1, 2)
-    lay_idx = np.repeat(np.arange(n), p)
-    guidance = BatchedGuidance.build(np.zeros((n * p, rows, cols), bool), goal_c, cell, origin,
-                                     walls=(h[lay_idx], v[lay_idx]))
-    f32 = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
-    return SceneBank(layout, torch.as_tensor(lay_idx), f32(mz.cell_center_xy(spawn_c, cell, origin)),
-                     f32(mz.cell_center_xy(goal_c, cell, origin)), guidance)
-
-
-# -- helpers --------------------------------------------------------------------------------------------
-
-
-def obstacle_gaps(layout: ObstacleLayout, xy: torch.Tensor) -> torch.Tensor:
-    """(N, K) distance, m, from points xy (N, 2) to each slot's footprint (negative inside; inf if unused)."""
-    d = xy[:, None, :] - layout.center_xy_m
-    c, s = torch.cos(layout.yaw_rad), torch.sin(layout.yaw_rad)
-    hx, hy = layout.half_extent_m[..., 0], layout.half_extent_m[..., 1]
-    qx = (c * d[..., 0] + s * d[..., 1]).abs() - hx
-    qy = (-s * d[..., 0] + c * d[..., 1]).abs() - hy
-    box = torch.hypot(qx.clamp(min=0), qy.clamp(min=0)) + torch.maximum(qx, qy).clamp(max=0)
-    cyl = d.norm(dim=-1) - hx
-    gap = torch.where(layout.kind == BOX, box, cyl)
-    return torch.where(layout.active, gap, torch.full_like(gap, math.inf))
-
-
-def _take(t: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-    """t (N, K, ...) rows idx (N, k) -> (N, k, ...)."""
-    view = idx.view(*idx.shape, *([1] * (t.ndim - 2))).expand(*idx.shape, *t.shape[2:])
-    return torch.gather(t, 1, view)
-
-
-def take_slots(layout: ObstacleLayout, idx: torch.Tensor) -> ObstacleLayout:
-    """The slots idx (N, k) of each world as a k-slot layout."""
-    return ObstacleLayout(*(_take(getattr(layout, f), idx) for f in
-                            ("kind", "center_xy_m", "half_extent_m", "yaw_rad", "height_m", "dynamic")))
 
 
 def _rotate(xy: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
@@ -518,7 +203,7 @@ class NavEnv(BatchedEnv, RaySensing):
         vel_w = torch.zeros_like(layout.center_xy_m)
         vel_w[:, self.dynamic_slots] = self.motion.velocity_xy[rows]
         hits = cast_fan_single_origin(pos, yaw, near_layout.kind, near_layout.center_xy_m, near_layout.half_extent_m,
-                                      near_layout.yaw_rad, near_layout.height_m, _take(vel_w, near))
+                                      near_layout.yaw_rad, near_layout.height_m, take_rows(vel_w, near))
         layer = hits.distance_m.clamp(max=cfg.critic_ray_clip_m)  # (k, 3, R)
         best = layer.argmin(dim=1, keepdim=True)
         hit = torch.gather(hits.obstacle_id, 1, best).squeeze(1).long()  # index into `near`, -1 = miss

@@ -11,7 +11,8 @@ from reasan import config
 from reasan.policies.runners import build_actor
 from reasan.deploy.metadata import nav_metadata
 from reasan.policies.agent import RayAgentCfg, RayEncoderCfg, RecurrentModelCfg
-from reasan.tasks.nav import MAZE, SCATTER, NavEnv, NavEnvCfg, ShieldLineageWarning, shield_loco_mismatch
+from reasan.tasks.nav import MAZE, SCATTER, NavEnv, NavEnvCfg
+from reasan.tasks.shielded_body import ShieldLineageWarning, shield_loco_mismatch
 from reasan.tasks.registry import get_task
 from reasan.train.runner import Trainer
 
