@@ -63,6 +63,14 @@ def check_replaceable(out_dir: Path, family: str, task: str, force: bool) -> Non
                           f"replace it with a {family} model (task {task!r}): choose another --out or pass --force")
 
 
+def publish(staged: Path, out_dir: Path, summary: dict) -> dict:
+    """Write ``summary`` as the staged folder's export.json, swap the folder in; return the summary with the
+    files it ``replaced`` and those of the old folder it ``dropped`` (they described the old model)."""
+    (staged / SUMMARY_FILE).write_text(json.dumps(summary, indent=2) + "\n")
+    replaced = sorted(p.name for p in staged.iterdir() if (Path(out_dir) / p.name).exists())
+    return {**summary, "replaced": replaced, "dropped": swap_in(staged, out_dir)}
+
+
 def swap_in(staged: Path, out_dir: Path) -> list[str]:
     """Replace ``out_dir`` by the checked folder ``staged``; return what the old folder held that the new
     one does not (reported by the caller: a card or a response fit of the old model is stale)."""

@@ -15,7 +15,7 @@ import torch
 import torch.nn as nn
 
 from reasan.artifacts import METADATA_KEY
-from reasan.deploy.model_folder import SUMMARY_FILE, check_replaceable, staging_folder, swap_in
+from reasan.deploy.model_folder import check_replaceable, publish, staging_folder
 from reasan.errors import ReasanError
 from reasan.estimator.model import ELEVATION_BINS, GRID_SCALE_M, HISTORY, IMU_DIM, NUM_RAYS, build_estimator
 from reasan.estimator.trainer import BEST, load_estimator_checkpoint, load_weights
@@ -94,11 +94,7 @@ def export_estimator(checkpoint: Path, out_dir: Path, tolerance: float = PARITY_
             raise ReasanError(f"ONNX and torch differ by {error:.2e} > {tolerance:g} on random inputs; export rejected, "
                               f"{str(out_dir)!r} left as it was")
         torch.save({"variant": ckpt["variant"], "model": model.state_dict(), "metadata": metadata}, staged / "estimator.pt")
-        summary = {"checkpoint": ckpt["path"], "parity_max_abs_error": error, "opset": OPSET, "task": "estimator",
-                   **metadata}
-        (staged / SUMMARY_FILE).write_text(json.dumps(summary, indent=2) + "\n")
-        replaced = sorted(p.name for p in staged.iterdir() if (out_dir / p.name).exists())
-        dropped = swap_in(staged, out_dir)
+        return publish(staged, out_dir, {"checkpoint": ckpt["path"], "parity_max_abs_error": error, "opset": OPSET,
+                                         "task": "estimator", **metadata})
     finally:
         shutil.rmtree(staged, ignore_errors=True)
-    return {**summary, "replaced": replaced, "dropped": dropped}

@@ -15,7 +15,7 @@ import torch
 
 from reasan.artifacts import METADATA_KEY
 from reasan.deploy.metadata import ROBOT_METADATA
-from reasan.deploy.model_folder import SUMMARY_FILE, check_replaceable, staging_folder, swap_in
+from reasan.deploy.model_folder import check_replaceable, publish, staging_folder
 from reasan.interface import STATE_INPUTS
 from reasan.policies.runners import build_actor
 from reasan.errors import ReasanError
@@ -99,10 +99,6 @@ def export_run(run: Path, out_dir: Path, force: bool = False) -> dict:
         weights = {"actor_state_dict": actor.state_dict(), "iter": int(ckpt["iter"]),
                    "infos": {k: v for k, v in infos.items() if k != "env_state"}}
         torch.save(weights, staged / "policy.pt")
-        summary = {"checkpoint": str(ckpt_path), "parity_max_abs_error": error, **metadata}
-        (staged / SUMMARY_FILE).write_text(json.dumps(summary, indent=2) + "\n")
-        replaced = sorted(p.name for p in staged.iterdir() if (out_dir / p.name).exists())
-        dropped = swap_in(staged, out_dir)
+        return publish(staged, out_dir, {"checkpoint": str(ckpt_path), "parity_max_abs_error": error, **metadata})
     finally:
         shutil.rmtree(staged, ignore_errors=True)
-    return {**summary, "replaced": replaced, "dropped": dropped}
