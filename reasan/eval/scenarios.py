@@ -27,7 +27,7 @@ policy in MuJoCo with domain randomisation, pushes off; ShieldedBody: the frozen
 the nav policy sees), the nav task's ray fan (1 origin x 3 layers, min, clip 3 m, / 3, noise-free) and its
 termination rule (base contact > 1 N, tilt (-g_z < 0.75), an undesired body pressing > 1 N). Only the scene,
 the goals and the obstacle motion are the scenario's. With ``rays="estimator"`` the shield and nav see the
-exteroceptive estimator's rays from simulated Mid-360 grids (reasan.estimator.collect.Mid360) + IMU, 15-frame
+exteroceptive estimator's rays from simulated Mid-360 grids (reasan.raycast.mid360.Mid360) + IMU, 15-frame
 histories as reasan.deploy.pipeline feeds them. ``onnx=True`` runs one ONNX Pipeline per world instead of the
 batched torch policies (policy.pt).
 
@@ -130,7 +130,7 @@ class ScenarioWorlds:
                 self.estimator = BatchedEstimator(system.estimator, n)
         self.lidar = None
         if cfg.rays == "estimator" and system.estimator is not None:
-            from reasan.estimator.collect import Mid360
+            from reasan.raycast.mid360 import Mid360
 
             self.lidar = Mid360(n, torch.Generator().manual_seed(seed + 104_729))
         self.generator = torch.Generator().manual_seed(seed)
@@ -263,7 +263,7 @@ class ScenarioWorlds:
         self.nearest_slot = gaps.argmin(dim=1)
         self.grid = None
         if self.lidar is not None:
-            from reasan.estimator.collect import obstacles_within
+            from reasan.raycast.culled import obstacles_within
 
             self.grid = self.lidar.scan(pos, b.loco.base_quat_w.cpu(), obstacles_within(lay, pos[:, :2]))
         if self.estimator is not None:

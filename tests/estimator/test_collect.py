@@ -124,7 +124,7 @@ def test_collector_casts_match_reference_and_shield_rows_reset(tmp_path):
     # LiDAR: the culled caster equals cast_lidar for every hit that can land in the 3 m grid
     dirs, quat = c.lidar.directions(), body.loco.base_quat_w
     origin = c.lidar.origin_w(body.base_pos_w, quat)
-    from reasan.estimator.collect import cast_lidar_culled
+    from reasan.raycast.culled import cast_lidar_culled
 
     ref = cast_lidar(origin - quat_rotate_mount(quat), quat, MOUNT_POS_BASE_M, dirs, *everything)
     got = cast_lidar_culled(origin, body.base_pos_w, quat, dirs, near)
