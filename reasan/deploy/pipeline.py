@@ -26,6 +26,7 @@ import numpy as np
 import onnxruntime as ort
 
 from reasan.artifacts import onnx_session, sha256_file
+from reasan.deploy.history import SensorHistory
 from reasan.deploy.policy import OnnxPolicy
 from reasan.errors import ReasanError
 from reasan.interface import (
@@ -173,26 +174,14 @@ class _Estimator:
             raise ReasanError(f"estimator {str(path)!r} expects its history {self.metadata['history_order']}; "
                               f"the pipeline feeds it oldest first")
         self.grid_scale_m = float(self.metadata.get("grid_scale_m", GRID_RANGE_M))
-        self.grid = np.zeros((1, HISTORY_FRAMES, *GRID_SHAPE), np.float32)
-        self.imu = np.zeros((1, HISTORY_FRAMES, IMU_DIM), np.float32)
-        self.empty = True
+        self.history = SensorHistory(1, self.grid_scale_m)
 
     def reset(self) -> None:
-        self.grid[:] = 0.0
-        self.imu[:] = 0.0
-        self.empty = True
+        self.history.reset()
 
     def __call__(self, grid_m: np.ndarray, gravity: np.ndarray, gyro: np.ndarray) -> np.ndarray:
-        imu = np.concatenate([gravity, gyro])
-        self.grid[0, :-1] = self.grid[0, 1:]
-        self.grid[0, -1] = grid_m / self.grid_scale_m
-        if self.empty:
-            self.imu[0] = imu
-            self.empty = False
-        else:
-            self.imu[0, :-1] = self.imu[0, 1:]
-            self.imu[0, -1] = imu
-        (rays,) = self.session.run(["rays"], {"grid": self.grid, "imu": self.imu})
+        self.history.push(grid_m[None], np.concatenate([gravity, gyro])[None])
+        (rays,) = self.session.run(["rays"], {"grid": self.history.grid, "imu": self.history.imu})
         rays = rays.reshape(-1)
         if not np.isfinite(rays).all():
             raise ReasanError("the estimator produced non-finite rays; check the LiDAR grid and the model")

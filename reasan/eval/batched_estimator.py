@@ -8,9 +8,10 @@ import numpy as np
 import torch
 
 from reasan.artifacts import resolve_model_file
+from reasan.deploy.history import SensorHistory
 from reasan.errors import ReasanError
 from reasan.eval.systems import _how
-from reasan.interface import GRID_RANGE_M, GRID_SHAPE, HISTORY_FRAMES, IMU_DIM, NUM_RAYS
+from reasan.interface import GRID_RANGE_M, NUM_RAYS
 
 
 class BatchedEstimator:
@@ -51,28 +52,21 @@ class BatchedEstimator:
             self.model = build_estimator(ckpt["variant"])
             load_weights(self.model, ckpt, ckpt["variant"])
             self.model.eval()
-        self.grid = torch.zeros(num_worlds, HISTORY_FRAMES, *GRID_SHAPE)
-        self.imu = torch.zeros(num_worlds, HISTORY_FRAMES, IMU_DIM)
-        self.empty = True
+        self.history = SensorHistory(num_worlds, self.grid_scale_m)
 
     def reset(self) -> None:
-        self.grid.zero_(), self.imu.zero_()
-        self.empty = True
+        self.history.reset()
 
     @torch.inference_mode()
     def __call__(self, grid_m: torch.Tensor, gravity: torch.Tensor, gyro: torch.Tensor) -> torch.Tensor:
         imu = torch.cat([gravity, gyro], dim=1).float().cpu()
-        self.grid = torch.cat([self.grid[:, 1:], (grid_m.float().cpu() / self.grid_scale_m)[:, None]], dim=1)
-        if self.empty:
-            self.imu[:] = imu[:, None]
-            self.empty = False
-        else:
-            self.imu = torch.cat([self.imu[:, 1:], imu[:, None]], dim=1)
+        self.history.push(grid_m.float().cpu().numpy(), imu.numpy())
+        grid, imu = self.history.grid, self.history.imu
         if self.session is None:
-            rays = self.model(self.grid, self.imu)
+            rays = self.model(torch.from_numpy(grid), torch.from_numpy(imu))
         else:
-            rows = [self.session.run(["rays"], {"grid": self.grid[i:i + 1].numpy(), "imu": self.imu[i:i + 1].numpy()})[0]
-                    for i in range(self.grid.shape[0])]
+            rows = [self.session.run(["rays"], {"grid": grid[i:i + 1], "imu": imu[i:i + 1]})[0]
+                    for i in range(grid.shape[0])]
             rays = torch.from_numpy(np.concatenate(rows)).reshape(-1, NUM_RAYS)
         if not bool(torch.isfinite(rays).all()):
             raise ReasanError(f"the estimator {str(self.path)!r} produced non-finite rays")

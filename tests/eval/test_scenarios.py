@@ -148,10 +148,11 @@ def test_batched_estimator_history(tmp_path):
     grav, gyro = torch.tensor([[0.0, 0.0, -1.0]] * 2), torch.zeros(2, 3)
     rays = est(torch.full((2, 30, 180), 1.5), grav, gyro)
     assert rays.shape == (2, 180) and torch.isfinite(rays).all()
-    assert (est.grid[:, :-1] == 0).all() and torch.allclose(est.grid[:, -1], torch.tensor(0.5))  # zero-padded, /3
-    assert torch.allclose(est.imu, torch.tensor([0.0, 0.0, -1.0, 0.0, 0.0, 0.0]).expand(2, 15, 6))  # first frame
+    grid, imu = torch.from_numpy(est.history.grid), torch.from_numpy(est.history.imu)  # views: follow later pushes
+    assert (grid[:, :-1] == 0).all() and torch.allclose(grid[:, -1], torch.tensor(0.5))  # zero-padded, /3
+    assert torch.allclose(imu, torch.tensor([0.0, 0.0, -1.0, 0.0, 0.0, 0.0]).expand(2, 15, 6))  # first frame
     est(torch.full((2, 30, 180), 3.0), grav, gyro + 1.0)
-    assert torch.allclose(est.grid[:, -2:, 0, 0], torch.tensor([0.5, 1.0])) and (est.imu[:, -1, 3:] == 1.0).all()
+    assert torch.allclose(grid[:, -2:, 0, 0], torch.tensor([0.5, 1.0])) and (imu[:, -1, 3:] == 1.0).all()
     empty = tmp_path / "none"
     empty.mkdir()
     with pytest.raises(ReasanError, match="holds no estimator"):
