@@ -4,7 +4,7 @@ Any prefix of the chain runs: loco alone (velocity command given), shield + loco
 shield + loco (goal given); the rays come from the sensors (ground truth, 180 normalised values) or from
 the estimator on raw LiDAR grids. Each module keeps its own LSTM state and the previous action its
 observation needs; ``reset()`` zeroes all of it. Observations are built from each model's metadata
-exactly as the training tasks build them (reasan.tasks.loco for the loco policy, facts sections 3-4 for
+exactly as the training tasks build them (reasan.tasks.loco for the loco policy, paper Sec. III-B and III-C for
 shield and nav), and every model is checked against its neighbours when the pipeline is constructed.
 
 Usable from any Python program (a ROS 2 node: docs/deploy.md)::

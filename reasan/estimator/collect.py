@@ -1,4 +1,4 @@
-"""``reasan-train estimator --collect``: record the exteroceptive estimator's data (facts sections 5 and 7).
+"""``reasan-train estimator --collect``: record the exteroceptive estimator's data (paper Sec. III-D).
 
 N parallel worlds of the physics shield task (the frozen loco walks the MuJoCo Go2, CPU) at curriculum
 level 9 (3 SoftChase obstacles, speed U(0.5, 1.5) m/s), random and returning commands, no pushes. A shield

@@ -31,7 +31,7 @@ exteroceptive estimator's rays from simulated Mid-360 grids (reasan.raycast.mid3
 histories as reasan.deploy.pipeline feeds them. ``onnx=True`` runs one ONNX Pipeline per world instead of the
 batched torch policies (policy.pt).
 
-Outcomes per episode: success = within ``goal_radius_m`` (1.0 m, goal_control.py) of the goal before the
+Outcomes per episode: success = within ``goal_radius_m`` (1.0 m, as the release's goal controller) of the goal before the
 episode time; termination = the nav rule above (collision or fall); timeout otherwise. Worlds stop counting at
 their outcome. A collision *event* is an undesired body starting to touch (> 0.1 N); collisions per minute count
 them over the counted time. Sim failures ("unstable") are left out of every rate and counted.

@@ -1,5 +1,5 @@
 """PPO agent configs for rsl-rl-lib: recurrent actor-critic (LSTM 256 + MLP 512-256-128, ELU); the ray
-variant (shield, navigation) adds circular-CNN encoders for the ray groups (facts section 6)."""
+variant (shield, navigation) adds circular-CNN encoders for the ray groups (paper Sec. III)."""
 
 from __future__ import annotations
 

@@ -134,7 +134,7 @@ def check_loco_layout(loco_model: Path) -> None:
 class PhysicsBody(Body):
     """The frozen loco policy (one LSTM state per world) walking the MuJoCo Go2 among mocap obstacles.
 
-    The loco observation is built noise-free, with the command clamped to the loco limits (facts section 3).
+    The loco observation is built noise-free, with the command clamped to the loco limits (paper Sec. III-B).
     """
 
     def __init__(self, num_worlds: int, num_obstacle_slots: int, loco_model: Path, seed: int, backend: str | None,

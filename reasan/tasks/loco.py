@@ -1,4 +1,4 @@
-"""Locomotion task: proprioception + velocity command -> 12 joint targets (facts section 2).
+"""Locomotion task: proprioception + velocity command -> 12 joint targets (paper Sec. III-A).
 
 Goes beyond the release in one way: commands are omnidirectional, backward v_x included.
 """

@@ -1,4 +1,4 @@
-"""Navigation task: goal (x, y) + 180 rays -> a velocity command, run through the frozen shield (facts section 4).
+"""Navigation task: goal (x, y) + 180 rays -> a velocity command, run through the frozen shield (paper Sec. III-C).
 
 One env step: nav action (3, raw) -> ShieldedBody: the frozen safety shield (its own LSTM per world, fed the
 same noisy rays the nav policy sees) -> the inner Body: the frozen loco policy in MuJoCo ("physics") or the

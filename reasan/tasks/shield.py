@@ -1,4 +1,4 @@
-"""Safety-shield task: 180 rays + any velocity command -> a safe velocity command (facts section 3).
+"""Safety-shield task: 180 rays + any velocity command -> a safe velocity command (paper Sec. III-B).
 
 The shield's 3-d output drives the robot through a Body (reasan.tasks.bodies): the frozen loco policy in
 MuJoCo ("physics") or the fitted planar response ("kinematic"); rewards, rays, commands and curricula are
