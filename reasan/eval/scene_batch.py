@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from reasan.eval.systems import ScenarioCfg
-from reasan.scene import layouts
+from reasan.scene.generators import generator as scene_generator
 from reasan.scene.layouts import BOX, ObstacleLayout
 
 ROBOT_HALF_EXTENT_M = (0.35, 0.2)
@@ -47,7 +47,7 @@ def _generated(name: str, n: int, seed: int):
 
     cfg = scene_cfg(name)
     params = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg["params"].items()}
-    return getattr(layouts, cfg["generator"])(n, seed, **params), params
+    return scene_generator(cfg["generator"])(n, seed, **params), params
 
 
 def _sca_legs(pos: np.ndarray, spawn: np.ndarray, goal: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ import numpy as np
 
 from reasan.errors import ReasanError
 from reasan.scene import layouts
+from reasan.scene.generators import generator as scene_generator
 from reasan.scene.guidance import GuidanceField, occupancy_grid
 from reasan.scene.layouts import ObstacleLayout
 
@@ -56,7 +57,7 @@ def _open_guidance(layout: ObstacleLayout, goal: np.ndarray, side_m: float, cent
 def make_scene(name: str, seed: int = 0, overrides: dict | None = None) -> Scene:
     """One world of the named scene; ``overrides`` replace entries of the TOML's [params]."""
     cfg = scene_cfg(name)
-    generator = getattr(layouts, cfg["generator"])
+    generator = scene_generator(cfg["generator"])
     params = {k: tuple(v) if isinstance(v, list) else v for k, v in {**cfg["params"], **(overrides or {})}.items()}
     valid = set(inspect.signature(generator).parameters) - {"num_worlds", "seed"}
     unknown = sorted(set(params) - valid)

@@ -8,16 +8,14 @@ import numpy as np
 import pytest
 import torch
 
+from reasan.scene.eval_scenes import dymaze, hold, scadense, scasparse
+from reasan.scene import generators as scene_generators
 from reasan.scene.layouts import (
     DYNAMIC_HEIGHT_M,
     DYNAMIC_SHAPES,
     ObstacleLayout,
-    dymaze,
-    hold,
     maze_layout,
     maze_origin_xy,
-    scadense,
-    scasparse,
     scatter,
     softchase_static,
 )
@@ -204,3 +202,15 @@ def test_sca_spacing_start_goal_and_clearance():
         assert not lay.occupied(ends, inflate_m=0.8 - 1e-4).any()
         assert (lay.dynamic & lay.active).sum(dim=1).eq(3).all() and lay.dynamic[:, -3:].all()
         _dynamic_start_clear_of_static(lay)
+
+
+def test_every_scene_file_names_a_known_generator():
+    import tomllib
+    from pathlib import Path
+
+    files = sorted((Path(__file__).resolve().parents[2] / "reasan/cfg/scenes").glob("*.toml"))
+    assert files
+    for f in files:
+        assert scene_generators.generator(tomllib.loads(f.read_text())["generator"]) in scene_generators.GENERATORS.values()
+    with pytest.raises(ValueError, match="unknown scene generator 'nope'; valid: softchase_static"):
+        scene_generators.generator("nope")
