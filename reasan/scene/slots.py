@@ -1,4 +1,4 @@
-"""Obstacle slots of a scene layout as batched geometry: footprint distances and slot selection."""
+"""Obstacle slots of a scene layout as batched geometry: footprint distances, nearest slots, slot selection."""
 
 from __future__ import annotations
 
@@ -32,3 +32,13 @@ def take_slots(layout: ObstacleLayout, idx: torch.Tensor) -> ObstacleLayout:
     """The slots idx (N, k) of each world as a k-slot layout."""
     return ObstacleLayout(*(take_rows(getattr(layout, f), idx) for f in
                             ("kind", "center_xy_m", "half_extent_m", "yaw_rad", "height_m", "dynamic")))
+
+
+def nearest_obstacles(layout: ObstacleLayout, xy: torch.Tensor, k: int) -> torch.Tensor:
+    """Slot indices (N, k) of each world's k obstacles with the nearest bounding circle to xy (N, 2)."""
+    k = min(k, layout.max_obstacles)
+    half = layout.half_extent_m
+    radius = torch.where(layout.kind == 1, half.norm(dim=-1), half[..., 0])
+    gap = (layout.center_xy_m - xy[:, None, :]).norm(dim=-1) - radius
+    gap = torch.where(layout.active, gap, torch.full_like(gap, math.inf))
+    return gap.topk(k, dim=1, largest=False).indices

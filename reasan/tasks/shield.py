@@ -25,6 +25,7 @@ from reasan.raycast.fan_torch import cast_fan_single_origin
 from reasan.robots.go2 import go2
 from reasan.scene.layouts import DYNAMIC_HEIGHT_M, DYNAMIC_SHAPES, ObstacleLayout, softchase_static
 from reasan.scene.motion import MotionCfg, SoftChase
+from reasan.scene.slots import nearest_obstacles, take_rows
 from reasan.tasks import rewards as R
 from reasan.tasks.bodies import Body
 from reasan.tasks.commands import uniform
@@ -124,22 +125,6 @@ def check_cfg(cfg: ShieldEnvCfg) -> None:
         raise ReasanError("the stat variant trains stage 1 only; use env.stage=1")
 
 
-def nearest_obstacles(layout: ObstacleLayout, xy: torch.Tensor, k: int) -> torch.Tensor:
-    """Slot indices (N, k) of each world's k obstacles with the nearest bounding circle to xy (N, 2)."""
-    k = min(k, layout.max_obstacles)
-    half = layout.half_extent_m
-    radius = torch.where(layout.kind == 1, half.norm(dim=-1), half[..., 0])
-    gap = (layout.center_xy_m - xy[:, None, :]).norm(dim=-1) - radius
-    gap = torch.where(layout.active, gap, torch.full_like(gap, math.inf))
-    return gap.topk(k, dim=1, largest=False).indices
-
-
-def _gather(t: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-    """t (N, K, ...) rows idx (N, k) -> (N, k, ...)."""
-    view = idx.view(*idx.shape, *([1] * (t.ndim - 2))).expand(*idx.shape, *t.shape[2:])
-    return torch.gather(t, 1, view)
-
-
 class ShieldEnv(BatchedEnv, RaySensing):
     """Observation groups: proprio (12), rays (180, normalised, noisy), priv (6), critic_rays (540 = 3 layers / 6 m)."""
 
@@ -190,9 +175,9 @@ class ShieldEnv(BatchedEnv, RaySensing):
         near = nearest_obstacles(layout, pos[:, :2], cfg.scene.nearest_for_rays)
         vel_w = torch.zeros_like(layout.center_xy_m)
         vel_w[:, self.dynamic_slots] = self.motion.velocity_xy[rows]
-        hits = cast_fan_single_origin(pos, yaw, _gather(layout.kind, near), _gather(layout.center_xy_m, near),
-                                      _gather(layout.half_extent_m, near), _gather(layout.yaw_rad, near),
-                                      _gather(layout.height_m, near), _gather(vel_w, near))
+        hits = cast_fan_single_origin(pos, yaw, take_rows(layout.kind, near), take_rows(layout.center_xy_m, near),
+                                      take_rows(layout.half_extent_m, near), take_rows(layout.yaw_rad, near),
+                                      take_rows(layout.height_m, near), take_rows(vel_w, near))
         layer = hits.distance_m.clamp(max=cfg.critic_ray_clip_m)  # (k, 3, R)
         best = layer.argmin(dim=1, keepdim=True)
         hit_slot = torch.gather(hits.obstacle_id, 1, best).squeeze(1).long()  # index into `near`, -1 = miss
