@@ -18,7 +18,7 @@ from reasan import config
 from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg
 from reasan.tasks.registry import TaskSpec
-from reasan.train.checkpoint import latest_checkpoint, load_checkpoint, save_atomic
+from reasan.train.checkpoint import deferred_interrupts, latest_checkpoint, load_checkpoint, save_atomic
 
 
 class ReasanRunner(OnPolicyRunner):
@@ -119,8 +119,9 @@ class Trainer:
         infos["env_state"] = self.env.state_dict()
         saved["infos"] = infos
         path = self.run_dir / f"model_{iteration}.pt"
-        save_atomic(saved, path)
-        self.last_saved = (iteration, path)
+        with deferred_interrupts():  # an interrupt during the save arrives once last_saved names the file
+            save_atomic(saved, path)
+            self.last_saved = (iteration, path)
         return path
 
     def train(self, num_iterations: int, max_minutes: float | None = None, verbose: bool = True) -> Path:

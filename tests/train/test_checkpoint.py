@@ -46,3 +46,13 @@ def test_checkpoints_in_sorts_by_iteration(tmp_path):
         save_atomic({"it": it}, tmp_path / f"model_{it}.pt")
     (tmp_path / "model_x.pt").write_bytes(b"")
     assert [p.name for p in checkpoints_in(tmp_path)] == ["model_2.pt", "model_10.pt", "model_100.pt"]
+
+
+def test_nested_deferral_delivers_once_after_the_outer_block():
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with deferred_interrupts():
+            with deferred_interrupts():
+                os.kill(os.getpid(), signal.SIGINT)
+            done.append("outer still runs")
+    assert done == ["outer still runs"]
