@@ -12,6 +12,7 @@ import onnxruntime as ort
 
 from reasan.errors import ReasanError
 from reasan.interface import METADATA_KEY
+from reasan.paths import resolve_model_path
 
 
 def onnx_session(path: str | Path, options: ort.SessionOptions | None = None) -> ort.InferenceSession:
@@ -55,7 +56,7 @@ def resolve_model_file(path: str | Path, kind: str = "policy", form: str = "any"
     works from anywhere). A path with nothing usable is a ReasanError naming what was looked for."""
     if kind not in KIND_FILES or form not in FORMS:
         raise ValueError(f"kind must be one of {sorted(KIND_FILES)} and form one of {FORMS}")
-    path = _from_repo_root(Path(path))
+    path = resolve_model_path(path)
     onnx_name, torch_name = KIND_FILES[kind]
     if path.is_file():
         return path
@@ -70,13 +71,6 @@ def resolve_model_file(path: str | Path, kind: str = "policy", form: str = "any"
               "any": f"{onnx_name}, {torch_name} or a run's checkpoints"}[form]
     raise ReasanError(f"{kind} model {str(path)!r} not found (looked for {wanted}); give an exported folder, "
                       f"a run folder or the file itself")
-
-
-def _from_repo_root(path: Path) -> Path:
-    root = Path(__file__).resolve().parents[1]
-    if path.is_absolute() or path.exists() or not (root / path).exists():
-        return path
-    return root / path
 
 
 def _run_checkpoint(folder: Path, kind: str) -> Path | None:
