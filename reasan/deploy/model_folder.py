@@ -25,6 +25,8 @@ def staging_folder(out_dir: Path) -> Path:
         raise ReasanError(f"--out {str(out_dir)!r} is a file; give a folder (e.g. models/loco)")
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     _finish_interrupted_swap(out_dir)
+    for stale in out_dir.parent.glob(f".{out_dir.name}.new-*"):  # left by an export that was killed
+        shutil.rmtree(stale, ignore_errors=True)
     return Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.new-", dir=out_dir.parent))
 
 

@@ -65,6 +65,9 @@ def test_kill_during_export_leaves_the_old_model_whole(checkpoint_path, tmp_path
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert proc.returncode == -signal.SIGKILL
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert list(tmp_path.glob(".loco.new-*")), "the killed export left its staging folder"
+    export_run(checkpoint_path, out)  # the next export clears it
+    assert not list(tmp_path.glob(".loco.new-*"))
 
 
 def test_a_swap_killed_between_its_renames_is_undone_by_the_next_export(tmp_path):
