@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from pathlib import Path
 
 import onnxruntime as ort
@@ -42,6 +43,7 @@ def onnx_metadata(path: str | Path) -> dict:
 FORMS = ("onnx", "torch", "any")
 KIND_FILES = {"policy": ("policy.onnx", "policy.pt"), "estimator": ("estimator.onnx", "estimator.pt")}
 """Exported folder contents per kind: (ONNX file, torch weights)."""
+_CKPT = re.compile(r"model_(\d+)\.pt")
 RUN_CHECKPOINTS = {"estimator": ("best.pt", "last.pt")}
 """Checkpoints of a training run folder per kind (policies: the highest model_<it>.pt)."""
 
@@ -73,15 +75,17 @@ def resolve_model_file(path: str | Path, kind: str = "policy", form: str = "any"
                       f"a run folder or the file itself")
 
 
+def policy_checkpoints(run: str | Path) -> list[Path]:
+    """The model_<it>.pt files of a policy training run folder, lowest iteration first."""
+    found = [(int(m.group(1)), p) for p in Path(run).glob("model_*.pt") if (m := _CKPT.fullmatch(p.name))]
+    return [p for _, p in sorted(found)]
+
+
 def _run_checkpoint(folder: Path, kind: str) -> Path | None:
     if kind in RUN_CHECKPOINTS:
         return next((folder / n for n in RUN_CHECKPOINTS[kind] if (folder / n).is_file()), None)
-    found = []
-    for p in folder.glob("model_*.pt"):
-        stem = p.stem.removeprefix("model_")
-        if stem.isdigit():
-            found.append((int(stem), p))
-    return max(found)[1] if found else None
+    found = policy_checkpoints(folder)
+    return found[-1] if found else None
 
 
 # -- fingerprints and lineage ---------------------------------------------------------------------------

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import hashlib
 import importlib.metadata
 import json
 import math
 from pathlib import Path
 
+from reasan.artifacts import sha256_file
 from reasan.errors import ReasanError
 
 
@@ -69,14 +69,8 @@ def write_json(path: Path, obj) -> None:
 
 
 def sha256(path: Path) -> str | None:
-    path = Path(path)
-    if not path.is_file():
-        return None
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+    """reasan.artifacts.sha256_file, or None for a path that is not a file."""
+    return sha256_file(path) if Path(path).is_file() else None
 
 
 def model_record(path: Path | None) -> dict | None:

@@ -21,7 +21,8 @@ from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg, agent_cfg_type
 from reasan.tasks.registry import TASKS, get_task
 from reasan.sim.batched import BACKENDS
-from reasan.train.checkpoint import checkpoints_in, latest_checkpoint, load_checkpoint
+from reasan.artifacts import policy_checkpoints
+from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
 
 
 @dataclasses.dataclass
@@ -119,7 +120,7 @@ def choose_run_dir(args, task_name: str, resume_path: Path | None) -> Path:
         run_dir = args.resume
     else:
         run_dir = Path("runs") / f"{task_name}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
-    existing = checkpoints_in(run_dir) if run_dir.is_dir() else []
+    existing = policy_checkpoints(run_dir) if run_dir.is_dir() else []
     resuming_here = resume_path is not None and run_dir.resolve() in (resume_path.resolve().parent, Path(args.resume).resolve())
     if existing and not resuming_here:
         raise ReasanError(f"run folder {str(run_dir)!r} already holds checkpoints ({existing[-1].name}); "

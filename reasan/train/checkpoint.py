@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import contextlib
 import os
-import re
 import signal
 import threading
 from pathlib import Path
 
 import torch
 
+from reasan.artifacts import policy_checkpoints
 from reasan.errors import ReasanError
 
-_CKPT = re.compile(r"model_(\d+)\.pt$")
 
 
 @contextlib.contextmanager
@@ -55,12 +54,6 @@ def save_atomic(obj: dict, path: Path) -> None:
             tmp.unlink(missing_ok=True)
 
 
-def checkpoints_in(run: Path) -> list[Path]:
-    """The model_<it>.pt files of a run folder, lowest iteration first."""
-    found = [(int(m.group(1)), p) for p in Path(run).glob("model_*.pt") if (m := _CKPT.search(p.name))]
-    return [p for _, p in sorted(found)]
-
-
 def latest_checkpoint(run: Path) -> Path:
     """The checkpoint file itself, or the highest-iteration model_<it>.pt in a run folder."""
     run = Path(run)
@@ -68,7 +61,7 @@ def latest_checkpoint(run: Path) -> Path:
         return run
     if not run.is_dir():
         raise ReasanError(f"checkpoint or run folder {str(run)!r} does not exist; pass a run folder from runs/ or a .pt file")
-    found = checkpoints_in(run)
+    found = policy_checkpoints(run)
     if not found:
         raise ReasanError(f"no model_<iteration>.pt in {str(run)!r}; train first with reasan-train or pass the checkpoint file")
     return found[-1]

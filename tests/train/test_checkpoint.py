@@ -9,7 +9,8 @@ import textwrap
 import pytest
 import torch
 
-from reasan.train.checkpoint import checkpoints_in, deferred_interrupts, save_atomic
+from reasan.artifacts import policy_checkpoints
+from reasan.train.checkpoint import deferred_interrupts, save_atomic
 
 
 def test_sigint_inside_the_block_arrives_after_it():
@@ -41,11 +42,11 @@ def test_sigterm_during_save_keeps_the_file(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
 
 
-def test_checkpoints_in_sorts_by_iteration(tmp_path):
+def test_policy_checkpoints_sort_by_iteration(tmp_path):
     for it in (10, 2, 100):
         save_atomic({"it": it}, tmp_path / f"model_{it}.pt")
     (tmp_path / "model_x.pt").write_bytes(b"")
-    assert [p.name for p in checkpoints_in(tmp_path)] == ["model_2.pt", "model_10.pt", "model_100.pt"]
+    assert [p.name for p in policy_checkpoints(tmp_path)] == ["model_2.pt", "model_10.pt", "model_100.pt"]
 
 
 def test_nested_deferral_delivers_once_after_the_outer_block():
