@@ -89,3 +89,57 @@ def cli_error(capsys):
         return err[0]
 
     return run
+
+
+TINY_OBS_DIMS = {
+    "loco": {"actor": 45, "critic": 88},
+    "shield": {"proprio": 12, "priv": 6, "rays": 180, "critic_rays": 540},
+    "nav": {"proprio": 11, "priv": 5, "rays": 180, "critic_rays": 540},
+}
+"""Observation group sizes of each family, as its env reports them in ``obs_dims``."""
+
+
+def tiny_agent_cfg(family: str):
+    """An agent config of the family's type with tiny networks (fast to build and run in tests)."""
+    from reasan.policies.agent import AgentCfg, RayAgentCfg, RayEncoderCfg, RecurrentModelCfg
+
+    model = RecurrentModelCfg(rnn_hidden_dim=16, hidden_dims=(32, 16))
+    if family == "loco":
+        return AgentCfg(model=model)
+    rays = RayEncoderCfg(conv_channels=(2, 2, 2), mlp_dims=(16,), out_dim=8)
+    return RayAgentCfg(model=model, actor_rays=rays, critic_rays=rays)
+
+
+def write_tiny_policy(path, family: str, env_cfg: dict, seed: int = 0, iteration: int = 1, agent=None,
+                      weight_noise: float = 0.0):
+    """Write a checkpoint as reasan-train does (``model_<it>.pt``; the same layout serves as an exported
+    ``policy.pt``) holding random actor weights of a tiny agent. ``weight_noise`` adds N(0, noise^2) to every
+    weight, so that every input visibly moves the output."""
+    from reasan import config
+    from reasan.policies.runners import build_actor
+
+    agent = agent or tiny_agent_cfg(family)
+    infos = {"reasan": 1, "task": family, "family": family, "env_cfg": env_cfg, "agent_cfg": config.to_dict(agent),
+             "obs_dims": TINY_OBS_DIMS[family], "num_actions": 12 if family == "loco" else 3,
+             "total_env_steps": 0, "train_seconds": 0.0, "env_state": {}}
+    torch.manual_seed(seed)
+    actor = build_actor(infos, None)
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.add_(weight_noise * torch.randn_like(p))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"actor_state_dict": actor.state_dict(), "iter": iteration, "infos": infos}, path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def tiny_policy():
+    """``tiny_policy(path, family, env_cfg, seed=0, iteration=1, agent=None, weight_noise=0.0)``: see
+    write_tiny_policy."""
+    return write_tiny_policy
+
+
+@pytest.fixture(scope="session")
+def tiny_agent():
+    """``tiny_agent(family)``: see tiny_agent_cfg."""
+    return tiny_agent_cfg

@@ -9,7 +9,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "reasan"
 TRAINING_SIDE = ("torch", "mujoco", "mujoco_warp", "warp", "rsl_rl", "tensordict", "onnx")
 MDP_AND_ABOVE = ("reasan.tasks", "reasan.train", "reasan.eval", "reasan.policies", "reasan.cli", "reasan.deploy",
-                 "reasan.estimator")
+                 "reasan.estimator", "reasan.gym")
 
 
 def imports_of(module_file: Path) -> set[str]:

@@ -24,6 +24,9 @@ class BatchedEnv(VecEnv, abc.ABC):
     """
 
     step_dt: float
+    keep_final_obs: bool = False
+    """Put the ended episodes' last observations (TensorDict (done envs in env order, ...)) in
+    ``extras["final_obs"]`` before resetting them: gymnasium's same-step autoreset hands them out."""
 
     def __init__(self, cfg, sim: BatchedSim, step_dt: float, num_actions: int, seed: int):
         self.cfg = cfg
@@ -114,8 +117,11 @@ class BatchedEnv(VecEnv, abc.ABC):
 
         dones = terminated | time_outs
         log: dict[str, float | torch.Tensor] = {}
+        extras = {"time_outs": time_outs, "log": log}
         env_ids = dones.nonzero(as_tuple=False).squeeze(-1)
         if env_ids.numel() > 0:
+            if self.keep_final_obs:
+                extras["final_obs"] = self._observations()[env_ids]
             ended = max(int(env_ids.numel()), 1)
             for name, flag in reasons.items():
                 log[f"/termination/{name}"] = float((flag & terminated)[env_ids].sum()) / ended
@@ -126,7 +132,6 @@ class BatchedEnv(VecEnv, abc.ABC):
         log["/sim/unstable_resets_total"] = float(self.unstable_resets)
         self._step_events()
         self._obs = self._observations()
-        extras = {"time_outs": time_outs, "log": log}
         return self._obs, reward, dones, extras
 
     def _reset_and_log(self, env_ids: torch.Tensor, log: dict) -> None:

@@ -3,6 +3,7 @@ lineage warnings, input checks; export of ray policies. All models are tiny rand
 
 from __future__ import annotations
 
+import functools
 import json
 import warnings
 
@@ -12,51 +13,17 @@ import onnxruntime as ort
 import pytest
 import torch
 import torch.nn as nn
-from rsl_rl.models import RNNModel
-from tensordict import TensorDict
 
 from reasan import config
 from reasan.policies.export import export_run
-from reasan.artifacts import METADATA_KEY
-from reasan.artifacts import module_fingerprint, sha256_file
+from reasan.artifacts import METADATA_KEY, module_fingerprint, sha256_file
 from reasan.deploy.pipeline import Pipeline, PipelineWarning, Sensors
-
 from reasan.policies.runners import TorchOnnxPolicy, TorchPolicy
 from reasan.errors import ReasanError
-from reasan.policies.agent import AgentCfg, RayAgentCfg, RayEncoderCfg, RecurrentModelCfg
 from reasan.policies.frozen import clamp_loco_command
-from reasan.policies.ray_model import RayRNNModel
 from reasan.robots.go2 import go2
 from reasan.sim.actuator import joint_targets, smooth_action
 from reasan.tasks.loco import ACTOR_OBS_LAYOUT, LocoEnvCfg
-
-TINY_MODEL = RecurrentModelCfg(rnn_hidden_dim=16, hidden_dims=(32, 16))
-TINY_RAYS = RayEncoderCfg(conv_channels=(2, 2, 2), mlp_dims=(16,), out_dim=8)
-RAY_DIMS = {"shield": {"proprio": 12, "priv": 6, "rays": 180, "critic_rays": 540},
-            "nav": {"proprio": 11, "priv": 5, "rays": 180, "critic_rays": 540}}
-
-
-def save_checkpoint(path, family: str, env_cfg: dict, seed: int, iteration: int = 3):
-    """A model_<it>.pt as reasan-train writes it, with random actor weights of a tiny agent config."""
-    if family == "loco":
-        agent, dims, actions = AgentCfg(model=TINY_MODEL), {"actor": 45, "critic": 88}, 12
-    else:
-        agent = RayAgentCfg(model=TINY_MODEL, actor_rays=TINY_RAYS, critic_rays=TINY_RAYS)
-        dims, actions = RAY_DIMS[family], 3
-    infos = {"reasan": 1, "task": family, "family": family, "env_cfg": env_cfg, "agent_cfg": config.to_dict(agent),
-             "obs_dims": dims, "num_actions": actions, "total_env_steps": 0, "train_seconds": 0.0, "env_state": {}}
-    rsl = agent.to_rsl_rl()
-    groups = rsl["obs_groups"]["actor"]
-    obs = TensorDict({g: torch.zeros(1, dims[g]) for g in groups}, batch_size=[1])
-    torch.manual_seed(seed)
-    model_cls = RNNModel if family == "loco" else RayRNNModel
-    actor = model_cls(obs, {"actor": groups}, "actor", actions, **{k: v for k, v in rsl["actor"].items() if k != "class_name"})
-    with torch.no_grad():  # larger random weights than the init so that every input matters
-        for p in actor.parameters():
-            p.add_(0.3 * torch.randn_like(p))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"actor_state_dict": actor.state_dict(), "iter": iteration, "infos": infos}, path)
-    return path
 
 
 class TinyEstimator(nn.Module):
@@ -87,8 +54,9 @@ def export_estimator(path, model):
 
 
 @pytest.fixture(scope="module")
-def stack(tmp_path_factory):
+def stack(tmp_path_factory, tiny_policy):
     """models/{loco,shield,nav,estimator} exported from tiny checkpoints, each trained 'against' the one below."""
+    save_checkpoint = functools.partial(tiny_policy, iteration=3, weight_noise=0.3)
     root = tmp_path_factory.mktemp("pipeline")
     models = root / "models"
     ckpts = {"loco": save_checkpoint(root / "runs/loco/model_3.pt", "loco", config.to_dict(LocoEnvCfg()), seed=1)}
@@ -201,7 +169,8 @@ def test_missing_model_is_a_one_line_error(stack, tmp_path):
                  estimator=tmp_path / "estimator.onnx")
 
 
-def test_lower_module_mismatch_warns_and_wrong_family_raises(stack):
+def test_lower_module_mismatch_warns_and_wrong_family_raises(stack, tiny_policy):
+    save_checkpoint = functools.partial(tiny_policy, iteration=3, weight_noise=0.3)
     root, models = stack["root"], stack["models"]
     other_loco = save_checkpoint(root / "runs/loco_b/model_7.pt", "loco", config.to_dict(LocoEnvCfg()), seed=11, iteration=7)
     export_run(other_loco, root / "other/loco")

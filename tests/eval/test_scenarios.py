@@ -18,8 +18,6 @@ import torch
 import torch.nn as nn
 from PIL import Image
 
-from reasan import config
-from reasan.policies.runners import build_actor
 from reasan.cli import play as play_cli
 from reasan.policies.export import export_run
 from reasan.artifacts import METADATA_KEY
@@ -32,30 +30,10 @@ from reasan.eval.scenarios import ScenarioWorlds, run_scenario
 from reasan.eval.scene_batch import goal_command, scene_batch
 from reasan.eval.systems import ScenarioCfg, make_systems
 from reasan.paths import MODELS_DIR
-from reasan.policies.agent import RayAgentCfg, RayEncoderCfg, RecurrentModelCfg
 
 LOCO = MODELS_DIR / "loco"
 pytestmark = [pytest.mark.skipif(not (LOCO / "policy.pt").is_file(), reason="needs the shipped loco model"),
               pytest.mark.filterwarnings("ignore::UserWarning")]
-TINY_MODEL = RecurrentModelCfg(rnn_hidden_dim=8, hidden_dims=(16,))
-TINY_RAYS = RayEncoderCfg(conv_channels=(2, 2, 2), mlp_dims=(8,), out_dim=4)
-DIMS = {"shield": {"proprio": 12, "priv": 6, "rays": 180, "critic_rays": 540},
-        "nav": {"proprio": 11, "priv": 5, "rays": 180, "critic_rays": 540}}
-
-
-def tiny_checkpoint(path, family: str, env_cfg: dict, seed: int):
-    """A model_1.pt as reasan-train writes it, random weights of a tiny ray agent."""
-    agent = RayAgentCfg(model=TINY_MODEL, actor_rays=TINY_RAYS, critic_rays=TINY_RAYS)
-    dims = DIMS[family]
-    infos = {"reasan": 1, "task": family, "family": family, "env_cfg": env_cfg, "agent_cfg": config.to_dict(agent),
-             "obs_dims": dims, "num_actions": 3, "total_env_steps": 0, "train_seconds": 0.0, "env_state": {}}
-    torch.manual_seed(seed)
-    actor = build_actor(infos, None)  # random weights
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"actor_state_dict": actor.state_dict(), "iter": 1, "infos": infos}, path)
-    return path
-
-
 class TinyEstimator(nn.Module):
     """The estimator's I/O (grid (1, 15, 30, 180), imu (1, 15, 6) -> rays (1, 180)); depends on the history."""
 
@@ -71,14 +49,14 @@ class TinyEstimator(nn.Module):
 
 
 @pytest.fixture(scope="module")
-def models(tmp_path_factory):
+def models(tmp_path_factory, tiny_policy):
     """models/{loco (a copy of the shipped one), shield, nav (exported tiny checkpoints), estimator (ONNX)}."""
     root = tmp_path_factory.mktemp("scenario_models")
     out = root / "models"
     shutil.copytree(LOCO, out / "loco")
-    export_run(tiny_checkpoint(root / "runs/shield/model_1.pt", "shield", {"loco_model": str(out / "loco")}, 1),
+    export_run(tiny_policy(root / "runs/shield/model_1.pt", "shield", {"loco_model": str(out / "loco")}, 1),
                out / "shield")
-    export_run(tiny_checkpoint(root / "runs/nav/model_1.pt", "nav", {"shield_model": str(out / "shield"),
+    export_run(tiny_policy(root / "runs/nav/model_1.pt", "nav", {"shield_model": str(out / "shield"),
                                                                      "loco_model": str(out / "loco")}, 2), out / "nav")
     path = out / "estimator" / "estimator.onnx"
     path.parent.mkdir(parents=True)

@@ -7,43 +7,30 @@ import warnings
 import pytest
 import torch
 
-from reasan import config
-from reasan.policies.runners import build_actor
 from reasan.deploy.metadata import nav_metadata
-from reasan.policies.agent import RayAgentCfg, RayEncoderCfg, RecurrentModelCfg
+from reasan.policies.agent import RayAgentCfg
 from reasan.tasks.nav import MAZE, SCATTER, NavEnv, NavEnvCfg
 from reasan.tasks.shielded_body import ShieldLineageWarning, shield_loco_mismatch
 from reasan.tasks.registry import get_task
 from reasan.train.runner import Trainer
 
-TINY_MODEL = RecurrentModelCfg(rnn_hidden_dim=16, hidden_dims=(32, 16))
-TINY_RAYS = RayEncoderCfg(conv_channels=(2, 2, 2), mlp_dims=(16,), out_dim=8)
-
-
-def tiny_agent() -> RayAgentCfg:
-    agent = RayAgentCfg(model=TINY_MODEL, actor_rays=TINY_RAYS, critic_rays=TINY_RAYS, num_steps_per_env=4,
-                        save_interval=1000)
+def train_agent(tiny_agent):
+    """The tiny nav agent, cut to one short PPO epoch."""
+    agent = tiny_agent("nav")
+    agent.num_steps_per_env, agent.save_interval = 4, 1000
     agent.ppo.num_mini_batches = 2
     agent.ppo.num_learning_epochs = 1
     return agent
 
 
-def save_shield(path, loco_model="models/loco", seed=0):
+def save_shield(tiny_policy, path, loco_model="models/loco", seed=0):
     """A shield policy.pt (as reasan-export writes it) with random weights of a tiny agent."""
-    agent = tiny_agent()
-    dims = {"proprio": 12, "priv": 6, "rays": 180, "critic_rays": 540}
-    infos = {"reasan": 1, "task": "shield", "family": "shield", "env_cfg": {"loco_model": str(loco_model)},
-             "agent_cfg": config.to_dict(agent), "obs_dims": dims, "num_actions": 3}
-    torch.manual_seed(seed)
-    actor = build_actor(infos, None)  # random weights
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"actor_state_dict": actor.state_dict(), "iter": 0, "infos": infos}, path)
-    return path
+    return tiny_policy(path, "shield", {"loco_model": str(loco_model)}, seed=seed, iteration=0)
 
 
 @pytest.fixture(scope="module")
-def shield(tmp_path_factory):
-    return save_shield(tmp_path_factory.mktemp("shield") / "policy.pt")
+def shield(tmp_path_factory, tiny_policy):
+    return save_shield(tiny_policy, tmp_path_factory.mktemp("shield") / "policy.pt")
 
 
 def nav_cfg(shield, fidelity="kinematic", n=4, **kw):
@@ -143,10 +130,10 @@ def test_unreachable_or_outside_goal_runs_to_timeout(shield):
     assert bool(env.guidance_on.all()) and bool((env.dist < 15).all())  # new bank goals after the reset
 
 
-def test_one_ppo_iteration_kinematic(shield, tmp_path):
+def test_one_ppo_iteration_kinematic(shield, tmp_path, tiny_agent):
     task = get_task("nav")
     cfg = nav_cfg(shield, n=8)
-    path = Trainer(task, cfg, tiny_agent(), task.make_env(cfg), tmp_path / "nav").train(1, verbose=False)
+    path = Trainer(task, cfg, train_agent(tiny_agent), task.make_env(cfg), tmp_path / "nav").train(1, verbose=False)
     ckpt = torch.load(path, weights_only=False)
     infos = ckpt["infos"]
     assert infos["family"] == "nav" and infos["obs_dims"] == {"proprio": 11, "rays": 180, "priv": 5, "critic_rays": 540}
@@ -163,11 +150,11 @@ def test_physics_two_envs_step(shield):
     assert bool((env.body.base_pos_w[:, 2] > 0.2).all())
 
 
-def test_shield_trained_against_other_loco_warns(tmp_path, shield):
+def test_shield_trained_against_other_loco_warns(tmp_path, shield, tiny_policy):
     other = tmp_path / "other_loco"
     other.mkdir()
     (other / "policy.pt").write_bytes(b"other weights")
-    foreign = save_shield(tmp_path / "shield_b" / "policy.pt", loco_model=other)
+    foreign = save_shield(tiny_policy, tmp_path / "shield_b" / "policy.pt", loco_model=other)
     message = shield_loco_mismatch(foreign, "models/loco")
     assert message and str(other) in message and "models/loco" in message
     assert shield_loco_mismatch(shield, "models/loco") is None
