@@ -30,13 +30,13 @@ import torch
 from torch.utils.data import Dataset
 
 from reasan.errors import ReasanError
-from reasan.estimator.model import ELEVATION_BINS, GRID_SCALE_M, HISTORY, IMU_DIM, NUM_RAYS
+from reasan.interface import GRID_ELEVATION_BINS, GRID_RANGE_M, HISTORY_FRAMES, IMU_DIM, NUM_RAYS
 
 SHARD_FORMAT = "reasan-estimator-shard"
 SHARD_VERSION = 1
 INDEX_FILE = "index.json"
 ARRAYS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
-    "grid": (np.dtype(np.float16), (ELEVATION_BINS, NUM_RAYS)),
+    "grid": (np.dtype(np.float16), (GRID_ELEVATION_BINS, NUM_RAYS)),
     "imu": (np.dtype(np.float32), (IMU_DIM,)),
     "rays": (np.dtype(np.float32), (NUM_RAYS,)),
     "episode": (np.dtype(np.int64), ()),
@@ -161,7 +161,7 @@ class ShardWriter:
         imu, rays = _to_numpy(imu, np.float32), _to_numpy(rays, np.float32)
         start = _to_numpy(episode_start, bool)
         n = len(grid)
-        expected = {"grid_m": (grid, (n, ELEVATION_BINS, NUM_RAYS)), "imu": (imu, (n, IMU_DIM)),
+        expected = {"grid_m": (grid, (n, GRID_ELEVATION_BINS, NUM_RAYS)), "imu": (imu, (n, IMU_DIM)),
                     "rays": (rays, (n, NUM_RAYS)), "episode_start": (start, (n,))}
         for name, (value, shape) in expected.items():
             if value.shape != shape:
@@ -306,7 +306,7 @@ class ShardDataset(Dataset):
     file's CRC-32 (reads every byte once).
     """
 
-    def __init__(self, root: Path, verify: bool = True, history: int = HISTORY):
+    def __init__(self, root: Path, verify: bool = True, history: int = HISTORY_FRAMES):
         self.root, self.history = Path(root), history
         self.shards: list[_Shard] = []
         self.skipped: list[tuple[Path, str]] = []
@@ -360,7 +360,7 @@ class ShardDataset(Dataset):
         p, earlier = self._rank[i], int(self._earlier[i])
         frames = self._order[p - earlier:p + 1]  # ascending: pieces of an episode are written in time order
         n = len(frames)
-        grid = np.zeros((self.history, ELEVATION_BINS, NUM_RAYS), np.float32)
+        grid = np.zeros((self.history, GRID_ELEVATION_BINS, NUM_RAYS), np.float32)
         imu = np.empty((self.history, IMU_DIM), np.float32)
         shard_of = np.searchsorted(self._offsets, frames, side="right") - 1
         row = self.history - n
@@ -371,7 +371,7 @@ class ShardDataset(Dataset):
             grid[row:row + len(local)] = arrays["grid"][rows]
             imu[row:row + len(local)] = arrays["imu"][rows]
             row += len(local)
-        grid /= GRID_SCALE_M
+        grid /= GRID_RANGE_M
         imu[:self.history - n] = imu[self.history - n]
         shard = int(shard_of[-1])
         rays = np.array(self._arrays(shard)["rays"][frames[-1] - self._offsets[shard]])

@@ -17,7 +17,8 @@ import torch.nn as nn
 from reasan.artifacts import METADATA_KEY
 from reasan.deploy.model_folder import check_replaceable, publish, staging_folder
 from reasan.errors import ReasanError
-from reasan.estimator.model import ELEVATION_BINS, GRID_SCALE_M, HISTORY, IMU_DIM, NUM_RAYS, build_estimator
+from reasan.estimator.model import build_estimator
+from reasan.interface import GRID_ELEVATION_BINS, GRID_RANGE_M, HISTORY_FRAMES, IMU_DIM, NUM_RAYS
 from reasan.estimator.trainer import BEST, load_estimator_checkpoint, load_weights
 
 OPSET = 17
@@ -31,18 +32,18 @@ IMU_LAYOUT = ["projected_gravity"] * 3 + ["ang_vel_rad_s"] * 3
 def estimator_metadata(variant: str, epochs: int, val_loss: float) -> dict:
     """What a deployment needs to build the inputs and read the output, plus the model's provenance."""
     return {
-        "family": "estimator", "variant": variant, "history_frames": HISTORY, "history_order": "oldest_first",
-        "grid_shape": [ELEVATION_BINS, NUM_RAYS], "grid_scale_m": GRID_SCALE_M,
+        "family": "estimator", "variant": variant, "history_frames": HISTORY_FRAMES, "history_order": "oldest_first",
+        "grid_shape": [GRID_ELEVATION_BINS, NUM_RAYS], "grid_scale_m": GRID_RANGE_M,
         "grid_padding": "zeros before the episode's first frame",
         "imu_layout": list(IMU_LAYOUT), "imu_padding": "the episode's first frame",
-        "num_rays": NUM_RAYS, "ray_scale_m": GRID_SCALE_M, "ray_azimuth_deg": "-180 + 2k, k = 0..179",
+        "num_rays": NUM_RAYS, "ray_scale_m": GRID_RANGE_M, "ray_azimuth_deg": "-180 + 2k, k = 0..179",
         "epochs": epochs, "val_loss": val_loss,
     }
 
 
 def _dummy_inputs(rng: np.random.Generator) -> dict[str, np.ndarray]:
-    return {"grid": rng.uniform(0.0, 1.0, (1, HISTORY, ELEVATION_BINS, NUM_RAYS)).astype(np.float32),
-            "imu": rng.standard_normal((1, HISTORY, IMU_DIM)).astype(np.float32)}
+    return {"grid": rng.uniform(0.0, 1.0, (1, HISTORY_FRAMES, GRID_ELEVATION_BINS, NUM_RAYS)).astype(np.float32),
+            "imu": rng.standard_normal((1, HISTORY_FRAMES, IMU_DIM)).astype(np.float32)}
 
 
 def export_onnx(model: nn.Module, path: Path, metadata: dict) -> None:

@@ -22,12 +22,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from reasan.errors import ReasanError
-from reasan.interface import GRID_ELEVATION_BINS, GRID_RANGE_M, HISTORY_FRAMES, IMU_DIM, NUM_RAYS  # noqa: F401 (re-exported)
-
-HISTORY = HISTORY_FRAMES
-ELEVATION_BINS = GRID_ELEVATION_BINS
-GRID_SCALE_M = GRID_RANGE_M
-"""Grid and ray normalisation: value 1.0 = 3 m (reasan.interface)."""
+from reasan.interface import GRID_ELEVATION_BINS, GRID_RANGE_M, HISTORY_FRAMES, IMU_DIM, NUM_RAYS
 
 FRAME_CHANNELS = 16
 """Channels of each per-frame branch (LiDAR CNN and IMU MLP); the frame encoding has twice this."""
@@ -35,11 +30,11 @@ FRAME_CHANNELS = 16
 
 def check_inputs(grid: torch.Tensor, imu: torch.Tensor) -> None:
     """Raise ValueError naming the expected shapes unless grid is (B, 15, 30, 180) and imu (B, 15, 6)."""
-    if grid.ndim != 4 or tuple(grid.shape[1:]) != (HISTORY, ELEVATION_BINS, NUM_RAYS):
-        raise ValueError(f"grid must be (B, {HISTORY}, {ELEVATION_BINS}, {NUM_RAYS}) (frames oldest first, "
-                         f"metres / {GRID_SCALE_M:g}), got {tuple(grid.shape)}")
-    if imu.ndim != 3 or tuple(imu.shape[1:]) != (HISTORY, IMU_DIM) or imu.shape[0] != grid.shape[0]:
-        raise ValueError(f"imu must be ({grid.shape[0]}, {HISTORY}, {IMU_DIM}) (projected gravity, angular "
+    if grid.ndim != 4 or tuple(grid.shape[1:]) != (HISTORY_FRAMES, GRID_ELEVATION_BINS, NUM_RAYS):
+        raise ValueError(f"grid must be (B, {HISTORY_FRAMES}, {GRID_ELEVATION_BINS}, {NUM_RAYS}) (frames oldest first, "
+                         f"metres / {GRID_RANGE_M:g}), got {tuple(grid.shape)}")
+    if imu.ndim != 3 or tuple(imu.shape[1:]) != (HISTORY_FRAMES, IMU_DIM) or imu.shape[0] != grid.shape[0]:
+        raise ValueError(f"imu must be ({grid.shape[0]}, {HISTORY_FRAMES}, {IMU_DIM}) (projected gravity, angular "
                          f"velocity rad/s), got {tuple(imu.shape)}")
 
 
@@ -52,7 +47,7 @@ class FrameEncoder(nn.Module):
     def __init__(self, dropout: float = 0.1):
         super().__init__()
         self.lidar = nn.Sequential(
-            nn.Conv1d(ELEVATION_BINS, 32, 3, padding=1, padding_mode="circular"), nn.ReLU(), nn.BatchNorm1d(32),
+            nn.Conv1d(GRID_ELEVATION_BINS, 32, 3, padding=1, padding_mode="circular"), nn.ReLU(), nn.BatchNorm1d(32),
             nn.Dropout1d(dropout),
             nn.Conv1d(32, FRAME_CHANNELS, 3, padding=1, padding_mode="circular"), nn.ReLU(),
             nn.BatchNorm1d(FRAME_CHANNELS),
@@ -62,7 +57,7 @@ class FrameEncoder(nn.Module):
 
     def forward(self, grid: torch.Tensor, imu: torch.Tensor) -> torch.Tensor:
         b, t = grid.shape[:2]
-        lidar = self.lidar(grid.reshape(b * t, ELEVATION_BINS, NUM_RAYS)).reshape(b, t, FRAME_CHANNELS, NUM_RAYS)
+        lidar = self.lidar(grid.reshape(b * t, GRID_ELEVATION_BINS, NUM_RAYS)).reshape(b, t, FRAME_CHANNELS, NUM_RAYS)
         motion = self.imu(imu).unsqueeze(-1).expand(b, t, FRAME_CHANNELS, NUM_RAYS)
         return torch.cat([lidar, motion], dim=2)
 
@@ -121,8 +116,8 @@ class RayEstimator(nn.Module):
     def __init__(self, d_model: int = 128, heads: int = 4, layers: int = 3, ff_dim: int = 512, dropout: float = 0.1):
         super().__init__()
         self.frames = FrameEncoder(dropout)
-        self.temporal = nn.Parameter(torch.randn(HISTORY, 2 * FRAME_CHANNELS) * 0.02)
-        self.token = nn.Linear(HISTORY * 2 * FRAME_CHANNELS, d_model)
+        self.temporal = nn.Parameter(torch.randn(HISTORY_FRAMES, 2 * FRAME_CHANNELS) * 0.02)
+        self.token = nn.Linear(HISTORY_FRAMES * 2 * FRAME_CHANNELS, d_model)
         self.spatial = nn.Parameter(torch.randn(NUM_RAYS, d_model) * 0.02)
         layer = nn.TransformerEncoderLayer(d_model, heads, ff_dim, dropout, activation="relu", batch_first=True,
                                            norm_first=False)
@@ -185,7 +180,7 @@ class ConvGRUEstimator(nn.Module):
         check_inputs(grid, imu)
         x = self.frames(grid, imu)  # (B, 15, 32, 180)
         h = x.new_zeros(x.shape[0], self.hidden, NUM_RAYS)
-        for t in range(HISTORY):
+        for t in range(HISTORY_FRAMES):
             h = self.cell(x[:, t], h)
         return self.head(h)
 

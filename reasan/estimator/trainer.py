@@ -24,7 +24,8 @@ from torch.utils.tensorboard import SummaryWriter
 from reasan import config
 from reasan.errors import ReasanError
 from reasan.estimator.loss import conservative_loss, huber_loss
-from reasan.estimator.model import GRID_SCALE_M, build_estimator
+from reasan.estimator.model import build_estimator
+from reasan.interface import GRID_RANGE_M
 from reasan.train.checkpoint import save_atomic
 
 CHECKPOINT_FORMAT = "reasan-estimator-checkpoint"
@@ -174,7 +175,7 @@ class EstimatorTrainer:
             loss += conservative_loss(pred, rays) * len(rays)
             abs_err += (pred - rays).abs().mean() * len(rays)
             count += len(rays)
-        return float(loss) / count, float(abs_err) / count * GRID_SCALE_M
+        return float(loss) / count, float(abs_err) / count * GRID_RANGE_M
 
     def train(self, max_minutes: float | None = None, verbose: bool = True) -> list[dict]:
         """Train from the current epoch to ``cfg.epochs``; with ``max_minutes``, no epoch is started that
