@@ -17,6 +17,9 @@ instead of the Transformer, then the U-Net). ``agg`` is the main network trained
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
+
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
@@ -88,15 +91,17 @@ class Up(nn.Module):
 
 
 class UNet1d(nn.Module):
-    """(B, in, 180) -> (B, 180): three max-pool levels (180, 90, 45, 22), skips, 1x1 output conv."""
+    """(B, in, 180) -> (B, 180): three max-pool levels (180, 90, 45, 22) of width, 2, 4 and 4 x ``width``
+    channels, skips, 1x1 output conv."""
 
-    def __init__(self, in_ch: int = 128, dropout: float = 0.1):
+    def __init__(self, in_ch: int = 128, dropout: float = 0.1, width: int = 64):
         super().__init__()
-        self.inc = DoubleConv(in_ch, 64, dropout=dropout)
-        self.down = nn.ModuleList([DoubleConv(64, 128, dropout=dropout), DoubleConv(128, 256, dropout=dropout),
-                                   DoubleConv(256, 256, dropout=dropout)])
-        self.up = nn.ModuleList([Up(512, 128, dropout), Up(256, 64, dropout), Up(128, 64, dropout)])
-        self.out = nn.Conv1d(64, 1, 1)
+        w = width
+        self.inc = DoubleConv(in_ch, w, dropout=dropout)
+        self.down = nn.ModuleList([DoubleConv(w, 2 * w, dropout=dropout), DoubleConv(2 * w, 4 * w, dropout=dropout),
+                                   DoubleConv(4 * w, 4 * w, dropout=dropout)])
+        self.up = nn.ModuleList([Up(8 * w, 2 * w, dropout), Up(4 * w, w, dropout), Up(2 * w, w, dropout)])
+        self.out = nn.Conv1d(w, 1, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         skips = [self.inc(x)]
@@ -113,7 +118,8 @@ class RayEstimator(nn.Module):
     token per azimuth (15 x 32 -> 128) + learnable spatial encoding, Transformer encoder over the 180
     tokens, U-Net head. forward(grid, imu) -> rays, shapes as in the module docstring."""
 
-    def __init__(self, d_model: int = 128, heads: int = 4, layers: int = 3, ff_dim: int = 512, dropout: float = 0.1):
+    def __init__(self, d_model: int = 128, heads: int = 4, layers: int = 3, ff_dim: int = 512, dropout: float = 0.1,
+                 unet_width: int = 64):
         super().__init__()
         self.frames = FrameEncoder(dropout)
         self.temporal = nn.Parameter(torch.randn(HISTORY_FRAMES, 2 * FRAME_CHANNELS) * 0.02)
@@ -123,7 +129,7 @@ class RayEstimator(nn.Module):
                                            norm_first=False)
         # no nested-tensor fast path: every token is always present and ONNX export needs the plain ops
         self.transformer = nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
-        self.head = UNet1d(d_model, dropout)
+        self.head = UNet1d(d_model, dropout, unet_width)
 
     def forward(self, grid: torch.Tensor, imu: torch.Tensor) -> torch.Tensor:
         check_inputs(grid, imu)
@@ -185,9 +191,12 @@ class ConvGRUEstimator(nn.Module):
         return self.head(h)
 
 
-ESTIMATORS: dict[str, type[nn.Module]] = {"main": RayEstimator, "gru": GRUEstimator, "convgru": ConvGRUEstimator,
-                                          "agg": RayEstimator}
-"""Variant name -> network; ``agg`` shares the main network and differs only in its training loss."""
+ESTIMATORS: dict[str, Callable[[], nn.Module]] = {
+    "main": RayEstimator, "gru": GRUEstimator, "convgru": ConvGRUEstimator, "agg": RayEstimator,
+    "fast": functools.partial(RayEstimator, d_model=64, layers=2, ff_dim=128, unet_width=32),
+}
+"""Variant name -> network. ``agg`` shares the main network and differs only in its training loss; ``fast`` is
+the main network narrowed for one CPU core of the robot (about a quarter of the multiply-adds)."""
 
 
 def build_estimator(variant: str) -> nn.Module:
