@@ -29,6 +29,8 @@ def main(argv=None) -> None:
     p.add_argument("--fidelity", nargs="+", default=["kinematic", "physics"], help="shield: fidelities to measure")
     p.add_argument("--num-worlds", type=int, nargs="+", default=None, help="raycast: worlds per call "
                                                                            "(default 4096 on cuda, 256 on cpu)")
+    p.add_argument("--scene", default="obstacles", choices=("obstacles", "maze"), help="raycast: 40 random obstacles "
+                   "per world, or 40 x 40 mazes (~780 wall boxes): primitive loop vs culled kernels vs BVH")
     p.add_argument("--models-dir", type=Path, default=Path("models"), help="pipeline: folder of exported modules "
                    "(missing ones are replaced by random-weight models)")
     p.add_argument("--ticks", type=int, default=500, help="pipeline: timed ticks per chain")
@@ -65,6 +67,8 @@ def main(argv=None) -> None:
         raise ReasanError(f"unknown --backend {args.backend!r}; valid backends: {', '.join(BACKENDS)}")
 
     device = str(torch_device(args.device or ("cuda" if torch.cuda.is_available() else "cpu")))
+    if args.target == "raycast" and args.scene == "maze":
+        return print_raycast_maze(args.num_worlds or [4096 if device.startswith("cuda") else 256], device)
     if args.target == "raycast":
         worlds = args.num_worlds or [4096 if device.startswith("cuda") else 256]
         print(f"ray casting on {device} ({torch.cuda.get_device_name() if device.startswith('cuda') else os.cpu_count()} "
@@ -101,6 +105,26 @@ def main(argv=None) -> None:
         print(f"{r['num_envs']:>6} {r['backend']:>8} {r['threads']:>8} {r['physics']:>12,.0f} {r['inference']:>12,.0f} "
               f"{r['training']:>12,.0f} {r['training'] / r['inference']:>12.2f} {r['peak_gpu_gb']:>12.2f}", flush=True)
     print("figures are env-steps/s (one env-step = one 50 Hz policy step of one robot)")
+
+
+def print_raycast_maze(worlds: list[int], device: str) -> None:
+    import torch
+
+    from reasan.cli.bench_sim import bench_raycast_maze
+
+    where = torch.cuda.get_device_name() if device.startswith("cuda") else f"{os.cpu_count()} cores"
+    print(f"ray casting in 40 x 40 mazes on {device} ({where}); ms per call (loop: every slot; culled: the slots "
+          f"within 3.6 m, their selection included, as the evaluation casts; bvh: reasan.raycast.bvh)")
+    print(f"{'worlds':>7} {'boxes':>6} {'build s':>8} {'fan loop':>9} {'culled':>7} {'bvh':>7}"
+          f" {'lidar loop':>11} {'culled':>7} {'bvh':>7}")
+    keys = ("fan_loop_ms", "fan_culled_ms", "fan_bvh_ms", "lidar_loop_ms", "lidar_culled_ms", "lidar_bvh_ms")
+    for n in worlds:
+        r = bench_raycast_maze(n, device)
+        if not all(math.isfinite(r[k]) and r[k] > 0.0 for k in keys):
+            raise ReasanError(f"maze raycast benchmark on {device} with {n} worlds gave no valid timing")
+        print(f"{n:>7} {r['boxes_per_world']:>6.0f} {r['bvh_build_s']:>8.2f} {r['fan_loop_ms']:>9.1f} "
+              f"{r['fan_culled_ms']:>7.1f} {r['fan_bvh_ms']:>7.1f} {r['lidar_loop_ms']:>11.1f} "
+              f"{r['lidar_culled_ms']:>7.1f} {r['lidar_bvh_ms']:>7.1f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -93,8 +93,8 @@ def bench_shield(num_envs: int, fidelity: str, backend: str | None, device: str,
             "inference": inference, "training": training, "peak_gpu_gb": peak_gb}
 
 
-def _ms_per_call(fn, repeats: int = 5) -> float:
-    fn()
+def _ms_per_call(fn, repeats: int = 5, warmup=None) -> float:
+    (warmup or fn)()  # first call compiles the kernels; a cheaper warm-up may stand in for it
     _sync()
     start = time.perf_counter()
     for _ in range(repeats):
@@ -133,3 +133,52 @@ def bench_raycast(num_worlds: int, device: str, num_obstacles: int = 40) -> dict
         return bin_points(points, valid)
 
     return {"num_worlds": n, "fan_ms": fan, "lidar_ms": lidar, "binning_ms": _ms_per_call(binning)}
+
+
+def bench_raycast_maze(num_worlds: int, device: str) -> dict:
+    """ms per call in 40 x 40 mazes (~780 wall boxes a world), robots at their spawn cells: the fan (3 layers x 180
+    rays) and one LiDAR frame (6000 rays) by the primitive loop over every slot, by the culled primitive kernels
+    (obstacles within CULL_M = 3.6 m, their selection included, as the evaluation casts them) and by the BVH (full
+    range: capping it at CULL_M changes nothing measurable); and the BVH build, s."""
+    from reasan.raycast.bvh import StaticBvh, cast_fan_bvh, cast_lidar_bvh
+    from reasan.raycast.culled import cast_gt_fan, cast_lidar_culled, obstacles_within
+    from reasan.raycast.fan import cast_fan, fan_origins_w
+    from reasan.raycast.lidar import cast_lidar
+    from reasan.raycast.lidar_pattern import MOUNT_POS_BASE_M, cached_pattern, directions_sensor_frame, pattern_frame
+    from reasan.scene.layouts import maze_layout
+
+    layout, spawn, _, _ = maze_layout(num_worlds, seed=0)
+    lay = layout.to(device)
+    n, k = num_worlds, layout.max_obstacles
+    yaw = (torch.rand(n, generator=torch.Generator().manual_seed(0)) * 6.28).to(device)
+    base = torch.cat([spawn, torch.full((n, 1), 0.3)], dim=1).to(device)
+    zero = torch.zeros_like(yaw)
+    quat = torch.stack([torch.cos(yaw / 2), zero, zero, torch.sin(yaw / 2)], dim=1)
+    mount = MOUNT_POS_BASE_M
+    sensor = base + torch.stack([mount[0] * torch.cos(yaw), mount[0] * torch.sin(yaw), zero + mount[2]], dim=1)
+    dirs = directions_sensor_frame(torch.as_tensor(pattern_frame(cached_pattern(), 1))).to(device)
+    dirs_n = dirs[None].expand(n, -1, -1).contiguous()
+    origins = fan_origins_w(base, yaw)
+    kind, vel = lay.kind.int(), torch.zeros(n, k, 2, device=device)
+    _sync()
+    start = time.perf_counter()
+    bvh = StaticBvh.from_layout(layout, device)
+    _sync()
+    build_s = time.perf_counter() - start
+    geoms = lambda w: (kind[w], lay.center_xy_m[w], lay.half_extent_m[w], lay.yaw_rad[w], lay.height_m[w])  # noqa: E731
+    every = slice(None)
+    # the loop over ~800 slots takes seconds a call on the CPU: compile on one world, then time one call
+    fan_loop = lambda w: cast_fan(origins[w], yaw[w], *geoms(w), vel[w], reference_w=base[w])  # noqa: E731
+    lidar_loop = lambda w: cast_lidar(base[w], quat[w], mount, dirs, *geoms(w))  # noqa: E731
+    repeats = 1 if device == "cpu" else 5
+    return {
+        "num_worlds": n, "boxes_per_world": float(layout.active.sum(dim=1).float().mean()), "bvh_build_s": build_s,
+        "fan_loop_ms": _ms_per_call(lambda: fan_loop(every), repeats, warmup=lambda: fan_loop(slice(0, 1))),
+        "fan_culled_ms": _ms_per_call(lambda: cast_gt_fan(origins[:, :1, :2], base, yaw,
+                                                          obstacles_within(lay, base[:, :2]))),
+        "fan_bvh_ms": _ms_per_call(lambda: cast_fan_bvh(origins, yaw, bvh, reference_w=base)),
+        "lidar_loop_ms": _ms_per_call(lambda: lidar_loop(every), repeats, warmup=lambda: lidar_loop(slice(0, 1))),
+        "lidar_culled_ms": _ms_per_call(lambda: cast_lidar_culled(sensor, base, quat, dirs_n,
+                                                                  obstacles_within(lay, base[:, :2]))),
+        "lidar_bvh_ms": _ms_per_call(lambda: cast_lidar_bvh(sensor, quat, dirs_n, bvh)),
+    }

@@ -1,8 +1,9 @@
 """reasan-play <scenario>: run shipped (or your) models in CPU MuJoCo and print what they did.
 
 Scenarios: walk (loco tour / --eval benchmark), herding, softchase, shield-bench (the shield benchmark), the
-navigation scenarios scasparse, scadense, maze, dymaze, hold, multirobot (reasan.eval.scenarios) and paper
-(Tables I and II into docs/results.md, reasan.eval.paper)."""
+navigation scenarios scasparse, scadense, maze, dymaze, hold, multirobot, mesh (the shipped office, or your own
+mesh with --mesh-scene FILE.toml; reasan.eval.scenarios) and paper (Tables I and II into docs/results.md,
+reasan.eval.paper)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from reasan.robots.go2 import go2
 from reasan.errors import ReasanError
 from reasan.paths import MODELS_DIR
 
-NAV_SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot")
+NAV_SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot", "mesh")
 SCENARIOS = ("walk", "herding", "softchase", "shield-bench", *NAV_SCENARIOS, "paper")
 NAV_EPISODES, PAPER_EPISODES, PAPER_SEEDS = 10, 5, 2
 """Default --episodes of the navigation scenarios and of paper (with its default --seeds)."""
@@ -47,9 +48,20 @@ def print_benchmark(summary: dict) -> None:
     for name, row in summary["families"].items():
         print(f"{name:<18}{row['segments']:>9}{row['lin_error_m_s']:>13.3f}{row['yaw_error_rad_s']:>15.3f}"
               f"{'ok' if row['pass'] else 'MISS':>6}")
+    ground = "" if summary["terrain"] == "flat" else f", {summary['terrain']} terrain"
+    miss = "" if summary["falls_pass"] else "  MISS (bar < 1 %)"
     print(f"falls: {summary['falls_percent']:.1f} % of {summary['episodes']} episodes of {summary['episode_s']:g} s "
-          f"(randomised dynamics, pushes and sensor noise on){'' if summary['falls_pass'] else '  MISS (bar < 1 %)'}")
+          f"(randomised dynamics, pushes and sensor noise on{ground}){miss}")
     print(f"benchmark: {'pass' if summary['pass'] else 'fail'}")
+
+
+def check_terrain_flag(terrain: str | None) -> str:
+    """--terrain: a terrain kind (default flat)."""
+    from reasan.scene.terrain import TERRAIN_KINDS
+
+    if terrain is not None and terrain not in TERRAIN_KINDS:
+        raise ReasanError(f"unknown --terrain {terrain!r}; valid: {', '.join(TERRAIN_KINDS)}")
+    return terrain or "flat"
 
 
 def render_scene_png(name: str, path: Path, seed: int) -> None:
@@ -106,8 +118,13 @@ def run_nav_scenario(args) -> dict:
     episodes = NAV_EPISODES if args.episodes is None else args.episodes
     cfg = scenario_systems.ScenarioCfg(scenario=args.scenario, episodes=episodes,
                                 seeds=tuple(range(args.seed, args.seed + args.seeds)), rays=args.rays,
-                                episode_s=args.episode_s, robots=args.robots, onnx=args.onnx)
+                                episode_s=args.episode_s, robots=args.robots, onnx=args.onnx,
+                                mesh_scene=args.mesh_scene and str(args.mesh_scene), static_rays=args.static_rays)
     scenario_systems.check_cfg(cfg)
+    if cfg.scenario == "mesh":  # read and check the mesh and its routes before any work
+        from reasan.eval.scene_batch import mesh_routes
+
+        mesh_routes(cfg, 1)
     systems = scenario_systems.make_systems(args.modules.split(","), args.models_dir, rays=args.rays, **_model_paths(args))
     recorder = None
     if args.video is not None:
@@ -151,11 +168,21 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="reasan-play", description=__doc__)
     p.add_argument("scenario", nargs="?", default=None, help=f"one of: {', '.join(SCENARIOS)}")
     p.add_argument("--scene", default=None, help="draw a scene top-down instead of playing: softchase, scatter, "
-                                                 "maze, scasparse, scadense, dymaze, hold (with --render FILE.png)")
+                                                 "maze, scasparse, scadense, dymaze, hold, office (with --render "
+                                                 "FILE.png)")
+    p.add_argument("--mesh-scene", type=Path, default=None, help="mesh: your scene file (TOML naming a .obj / .stl / "
+                                                                  ".glb and its routes; docs/scenarios.md, Mesh scenes; "
+                                                                  "default the shipped office)")
+    p.add_argument("--static-rays", default="auto", choices=("auto", "bvh", "primitives"),
+                   help="navigation scenarios: cast static geometry (a mesh scene's, the layouts' static boxes) "
+                        "through a BVH, the primitive kernels, or auto (BVH for mesh scenes, primitives for layouts, "
+                        "the faster on the CPU); the rays agree within 1e-4 m")
     p.add_argument("--render", type=Path, default=None, help="--scene: the PNG to write")
     p.add_argument("--policy", type=Path, default=None, help="loco model: .onnx, checkpoint or run folder "
                                                               "(default models/loco/policy.onnx)")
     p.add_argument("--eval", action="store_true", help="walk: the randomised tracking benchmark instead of the tour")
+    p.add_argument("--terrain", default=None, help="walk: the ground, flat (default), rough (1-3 cm noise), slopes or "
+                                                   "steps (reasan.scene.terrain; robots spread over its rows)")
     p.add_argument("--episodes", type=int, default=None, help="--eval: number of 20 s episodes (default 100); shield "
                                                                 "and navigation scenarios: episodes per seed, parallel "
                                                                 f"worlds (default 100 / {NAV_EPISODES}; paper "
@@ -205,6 +232,8 @@ def main(argv=None) -> None:
         raise ReasanError(f"no scenario given; valid scenarios: {', '.join(SCENARIOS)} (or --scene NAME --render FILE.png)")
     if args.scenario not in SCENARIOS:
         raise ReasanError(f"unknown scenario {args.scenario!r}; valid scenarios: {', '.join(SCENARIOS)}")
+    if args.terrain is not None and args.scenario != "walk":
+        raise ReasanError(f"--terrain applies to walk only, not {args.scenario!r}; drop it")
     if args.scenario in SHIELD_SCENARIOS or args.scenario in NAV_SCENARIOS or args.scenario == "paper":
         if args.scenario in SHIELD_SCENARIOS:
             args.episodes = 100 if args.episodes is None else args.episodes
@@ -219,11 +248,12 @@ def main(argv=None) -> None:
     from reasan.policies.runners import load_policy
     from reasan.eval import walk
 
+    terrain = check_terrain_flag(args.terrain)
     path = args.policy or default_loco_model()
     if args.eval:
         args.episodes = 100 if args.episodes is None else args.episodes
         policy = load_policy(path, batch=args.episodes)
-        summary = walk.run_benchmark(policy, episodes=args.episodes, seed=args.seed)
+        summary = walk.run_benchmark(policy, episodes=args.episodes, seed=args.seed, terrain=terrain)
         print_benchmark(summary)
     else:
         policy = load_policy(path, batch=1)
@@ -233,12 +263,13 @@ def main(argv=None) -> None:
 
             recorder = VideoRecorder(args.video, policy_hz=1.0 / go2.POLICY_DT_S)
         try:
-            results, falls = walk.run_tour(policy, seed=args.seed, frame_callback=recorder and recorder.capture)
+            results, falls = walk.run_tour(policy, seed=args.seed, frame_callback=recorder and recorder.capture,
+                                           terrain=terrain)
         finally:
             if recorder is not None:
                 recorder.close()
         print_tour(results, falls)
-        summary = {"segments": [vars(r) for r in results], "falls": falls}
+        summary = {"segments": [vars(r) for r in results], "falls": falls, "terrain": terrain}
         if recorder is not None:
             print(f"video: {args.video}")
     if args.out is not None:

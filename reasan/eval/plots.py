@@ -71,7 +71,8 @@ def topdown(trace, k: int | None = None, size_px: int = 600) -> np.ndarray:
         layout.yaw_rad[0, slots] = torch.as_tensor(a["moving_yaw"][k], dtype=torch.float32)
     view = _view(a, size_px)
     xy, yaw = a["xy"][k], float(a["yaw"][k])
-    img = Image.fromarray(render_scene(layout, view, xy.tolist(), yaw, a["goal"][k], rays=False))
+    img = Image.fromarray(render_scene(layout, view, xy.tolist(), yaw, a["goal"][k], rays=False,
+                                       mesh=getattr(trace, "mesh", None)))
     draw = ImageDraw.Draw(img)
     rays = a["rays"][k] * 3.0
     angles = yaw - math.pi + np.arange(rays.size) * (2 * math.pi / rays.size)

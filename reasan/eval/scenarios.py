@@ -15,6 +15,8 @@ Scenarios (scenes from reasan/cfg/scenes/*.toml, one parallel world per episode)
   so they meet head-on); on reaching its goal a robot turns to the other end. Each robot lives in its own
   world and sees the others as moving box obstacles (0.7 x 0.4 x 0.5 m, at their current poses) through its
   own rays (and collides with them in physics); 30 s.
+- mesh: a scene from a mesh file (reasan.scene.mesh_scene; default the shipped office), each episode one of its
+  routes; 40 s. MuJoCo collides with its convex pieces, the rays see them through a BVH (reasan.eval.scene_rays).
 
 Systems (``--modules``): REASAN (nav -> shield -> loco), REA (the shield with the goal-direction command as its
 input), pass-through (the goal-direction command straight to loco), End2End (needs a model; this version has
@@ -52,11 +54,12 @@ from reasan.errors import ReasanError
 from reasan.eval.batched_estimator import BatchedEstimator
 from reasan.eval.metrics import episode_metrics, summarize_finite_seeds
 from reasan.eval.scene_batch import SceneBatch, goal_command, rotate_xy, scene_batch
+from reasan.eval.scene_rays import SceneRays
 from reasan.eval.systems import ScenarioCfg, System, check_cfg
-from reasan.interface import NUM_RAYS, RAY_CLIP_M
-from reasan.raycast.fan_torch import cast_fan_single_origin
+from reasan.interface import NUM_RAYS
 from reasan.robots.go2 import go2
 from reasan.scene.layouts import ObstacleLayout
+from reasan.scene.mesh_scene import MeshScene
 from reasan.scene.motion import MotionCfg, PingPong
 
 REACTION_RANGE_M = 3.0
@@ -73,6 +76,8 @@ class Trace:
     layout: ObstacleLayout
     """World 0 at the start (static obstacles; the moving slots' poses are in moving_xy / moving_yaw)."""
     num_static: int
+    mesh: MeshScene | None = None
+    """mesh: the scene in world 0's frame."""
     t: list = field(default_factory=list)
     xy: list = field(default_factory=list)
     yaw: list = field(default_factory=list)
@@ -110,7 +115,8 @@ class ScenarioWorlds:
         self.moving_slots = torch.arange(sc.num_static, sc.num_static + moving)
         self.pool_moving_slots = torch.arange(self.num_pool_static, self.num_pool_static + moving)
         self.inner = PhysicsBody(n, max(self.num_pool_static + moving, 1), system.loco, seed, "cpu", "cpu",
-                                 cfg.num_threads, cfg.domain_rand)
+                                 cfg.num_threads, cfg.domain_rand, mesh_scene=sc.mesh)
+        self.sensing = SceneRays(cfg, sc)
         self.sim = self.inner.sim
         self.step_dt = go2.POLICY_DT_S
         self.body = self.inner
@@ -186,6 +192,10 @@ class ScenarioWorlds:
             self.layout.center_xy_m[:, sc.num_static:sc.num_static + sc.num_dynamic] = self.motion.pos
         self._place_robots()
         self._write_pool()
+        if sc.mesh is not None:
+            from reasan.scene.mesh_mujoco import place_mesh_scene
+
+            place_mesh_scene(self.sim, sc.offset_xy)
         for p in (self.nav, self.estimator):
             if p is not None:
                 p.reset()
@@ -211,17 +221,16 @@ class ScenarioWorlds:
             self.layout.yaw_rad[w, slots] = yaw[others]
 
     def _pool_layout(self) -> ObstacleLayout:
-        from reasan.scene.slots import obstacle_gaps, take_slots
 
         lay, sc = self.layout, self.scene
-        moving = take_slots(lay, self.moving_slots.expand(self.num_envs, -1))
+        moving = lay.take(self.moving_slots.expand(self.num_envs, -1))
         if self.num_pool_static == sc.num_static:
-            static = take_slots(lay, torch.arange(sc.num_static).expand(self.num_envs, -1))
+            static = lay.take(torch.arange(sc.num_static).expand(self.num_envs, -1))
         else:
-            static_all = take_slots(lay, torch.arange(sc.num_static).expand(self.num_envs, -1))
-            gaps = obstacle_gaps(static_all, self.inner.base_pos_w[:, :2].cpu())
+            static_all = lay.take(torch.arange(sc.num_static).expand(self.num_envs, -1))
+            gaps = static_all.footprint_gaps(self.inner.base_pos_w[:, :2].cpu())
             order = gaps.topk(self.num_pool_static, dim=1, largest=False)
-            static = take_slots(static_all, order.indices)
+            static = static_all.take(order.indices)
             static.kind[order.values > self.cfg.pool_radius_m] = -1
         return ObstacleLayout.cat_slots([static, moving])
 
@@ -246,26 +255,19 @@ class ScenarioWorlds:
 
     # -- sensing -----------------------------------------------------------------------------------------
     def _sense(self) -> None:
-        """GT rays (1 origin x 3 layers, min, clip 3 m, / 3, noise-free) against each world's nearest obstacles,
-        clearance (base origin to the nearest footprint), and the estimator's rays where it runs."""
-        from reasan.scene.slots import obstacle_gaps, take_slots
+        """GT rays (1 origin x 3 layers, min, clip 3 m, / 3, noise-free) against each world's nearest obstacles
+        and its static BVH (reasan.eval.scene_rays), clearance (base origin to the nearest footprint or mesh
+        surface), and the estimator's rays where it runs."""
 
         b, lay = self.inner, self.layout
         pos, yaw = b.base_pos_w.cpu(), b.base_yaw_rad.cpu()
-        gaps = obstacle_gaps(lay, pos[:, :2])
-        k = min(self.cfg.nearest_for_rays, lay.max_obstacles)
-        near = gaps.topk(k, dim=1, largest=False).indices
-        nl = take_slots(lay, near)
-        hits = cast_fan_single_origin(pos, yaw, nl.kind, nl.center_xy_m, nl.half_extent_m, nl.yaw_rad, nl.height_m,
-                                      torch.zeros_like(nl.center_xy_m))
-        self.gt_rays = hits.distance_m.amin(dim=1).clamp(max=RAY_CLIP_M) / RAY_CLIP_M
-        self.clearance = gaps.min(dim=1).values
+        gaps = lay.footprint_gaps(pos[:, :2])
+        self.gt_rays = self.sensing.fan(lay, pos, yaw, gaps)
+        self.clearance = self.sensing.clearance(pos, gaps)
         self.nearest_slot = gaps.argmin(dim=1)
         self.grid = None
         if self.lidar is not None:
-            from reasan.raycast.culled import obstacles_within
-
-            self.grid = self.lidar.scan(pos, b.loco.base_quat_w.cpu(), obstacles_within(lay, pos[:, :2]))
+            self.grid = self.sensing.lidar(self.lidar, lay, pos, b.loco.base_quat_w.cpu())
         if self.estimator is not None:
             self.rays = self.estimator(self.grid, b.projected_gravity, b.base_ang_vel_b)
         else:
@@ -357,7 +359,8 @@ class ScenarioWorlds:
         reaction_m: list[list[float]] = [[] for _ in range(n)]
         min_robot_m = torch.full((n,), math.inf)
         multi = sc.num_robot_slots > 0
-        tr = Trace(self.layout.select([0]), sc.num_static, scenario=sc.name, system=self.system.label) if trace else None
+        tr = Trace(self.layout.select([0]), sc.num_static, sc.mesh and sc.mesh.shifted(-sc.offset_xy[0].numpy()),
+                   scenario=sc.name, system=self.system.label) if trace else None
         ran = 0
         for step in range(steps):
             row = self._state_row(step, bool(active[0])) if tr is not None else None

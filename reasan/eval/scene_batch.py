@@ -11,10 +11,13 @@ import torch
 from reasan.eval.systems import ScenarioCfg
 from reasan.scene.generators import generator as scene_generator
 from reasan.scene.layouts import BOX, ObstacleLayout
+from reasan.scene.mesh_scene import MeshScene
 
 ROBOT_HALF_EXTENT_M = (0.35, 0.2)
 ROBOT_HEIGHT_M = 0.5
 """The other robots as seen (and touched) by each robot in multirobot: a box of the Go2's footprint."""
+ROUTE_CLEARANCE_M = 0.4
+"""mesh: a route's spawn and goal must stand this far from the geometry (at base height)."""
 
 
 @dataclass
@@ -36,6 +39,8 @@ class SceneBatch:
     yaw0: torch.Tensor
     group: torch.Tensor
     ends_w: torch.Tensor
+    mesh: MeshScene | None = None
+    """mesh: the scene every world shares, seen from its spawn (scene xy = world xy + offset_xy)."""
 
     @property
     def num_worlds(self) -> int:
@@ -84,6 +89,35 @@ def _corridor_legs(static: ObstacleLayout, pos: np.ndarray, radius: np.ndarray, 
     return best
 
 
+def mesh_scene_path(cfg: ScenarioCfg):
+    from reasan.eval.scenes import SCENE_CFG_DIR
+
+    return cfg.mesh_scene if cfg.mesh_scene is not None else SCENE_CFG_DIR / "office.toml"
+
+
+def mesh_routes(cfg: ScenarioCfg, n: int) -> tuple[MeshScene, np.ndarray, np.ndarray]:
+    """The mesh scene and each world's (spawn, goal) (n, 2): episode i takes route i modulo the list. A route
+    point too near the geometry is a one-line ReasanError."""
+    from reasan.errors import ReasanError
+    from reasan.raycast.bvh import StaticBvh, clearance_bvh
+    from reasan.scene.mesh_scene import load_mesh_scene, read_scene_file
+
+    path = mesh_scene_path(cfg)
+    file = read_scene_file(path)
+    scene = load_mesh_scene(file.cfg)
+    if not file.routes:
+        raise ReasanError(f"mesh scene {str(path)!r} names no routes (routes = [[[spawn x, y], [goal x, y]], ...])")
+    points = torch.tensor([p for r in file.routes for p in (r.spawn_xy_m, r.goal_xy_m)], dtype=torch.float32)
+    clear = clearance_bvh(torch.cat([points, torch.full((len(points), 1), 0.3)], dim=1),
+                          StaticBvh.shared(scene.soup(), torch.zeros(len(points), 2)), max_m=10.0)
+    for i, c in enumerate(clear.tolist()):
+        if c < ROUTE_CLEARANCE_M:
+            raise ReasanError(f"mesh scene {str(path)!r}: route {i // 2}'s {('spawn', 'goal')[i % 2]} "
+                              f"{tuple(points[i].tolist())} is {c:.2f} m from the geometry (< {ROUTE_CLEARANCE_M} m)")
+    pick = [file.routes[i % len(file.routes)] for i in range(n)]
+    return scene, np.array([r.spawn_xy_m for r in pick]), np.array([r.goal_xy_m for r in pick])
+
+
 def _robot_block(n: int, slots: int) -> ObstacleLayout:
     block = ObstacleLayout.empty(n, slots, dynamic=True)
     block.kind[:] = BOX
@@ -96,7 +130,14 @@ def scene_batch(cfg: ScenarioCfg, seed: int) -> SceneBatch:
     """The worlds of one seed of ``cfg.scenario`` (seeded: every system sees the same scenes and headings)."""
     name, e = cfg.scenario, cfg.episodes
     rng = np.random.default_rng(seed + 7_919)
-    if name == "multirobot":
+    mesh = None
+    if name == "mesh":
+        mesh, spawn, goal = mesh_routes(cfg, e)
+        layout = ObstacleLayout.empty(e, 1)  # every obstacle is the mesh's; one unused slot keeps shapes non-empty
+        num_static, num_dyn, legs = 1, 0, np.zeros((e, 0, 2))
+        group = torch.arange(e)
+        yaw0 = rng.uniform(-math.pi, math.pi, size=e)
+    elif name == "multirobot":
         r = cfg.robots
         n = e * r
         half_l = cfg.multirobot_length_m / 2.0
@@ -143,7 +184,7 @@ def scene_batch(cfg: ScenarioCfg, seed: int) -> SceneBatch:
     ends = torch.stack([torch.zeros_like(goal_w), goal_w], dim=1)
     return SceneBatch(name, layout, num_static, num_dyn, layout.max_obstacles - num_static - num_dyn, goal_w,
                       spawn_t, start, f32(legs) - spawn_t[:, None, :] if legs.size else start.clone(), f32(yaw0),
-                      group, ends)
+                      group, ends, mesh)
 
 
 # -- helpers ---------------------------------------------------------------------------------------------

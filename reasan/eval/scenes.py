@@ -20,7 +20,9 @@ from reasan.scene.guidance import GuidanceField, occupancy_grid
 from reasan.scene.layouts import ObstacleLayout
 
 SCENE_CFG_DIR = Path(__file__).resolve().parents[1] / "cfg" / "scenes"
-SCENES = ("softchase", "scatter", "maze", "scasparse", "scadense", "dymaze", "hold")
+SCENES = ("softchase", "scatter", "maze", "scasparse", "scadense", "dymaze", "hold", "office")
+MESH_SCENES = ("office",)
+"""Scene files of reasan.scene.mesh_scene (a mesh and its routes) rather than of a generator."""
 GUIDE_CELL_M = 0.5
 """Cell of the guidance grid of open scenes (mazes use their own cells)."""
 
@@ -57,6 +59,9 @@ def _open_guidance(layout: ObstacleLayout, goal: np.ndarray, side_m: float, cent
 def make_scene(name: str, seed: int = 0, overrides: dict | None = None) -> Scene:
     """One world of the named scene; ``overrides`` replace entries of the TOML's [params]."""
     cfg = scene_cfg(name)
+    if name in MESH_SCENES:
+        raise ReasanError(f"scene {name!r} is a mesh scene, not an obstacle layout: read it with "
+                          f"reasan.scene.mesh_scene.read_scene_file / load_mesh_scene, draw it with render")
     generator = scene_generator(cfg["generator"])
     params = {k: tuple(v) if isinstance(v, list) else v for k, v in {**cfg["params"], **(overrides or {})}.items()}
     valid = set(inspect.signature(generator).parameters) - {"num_worlds", "seed"}
@@ -78,10 +83,30 @@ def make_scene(name: str, seed: int = 0, overrides: dict | None = None) -> Scene
     return Scene(name, layout, spawn, goal, _open_guidance(layout, goal, side, (spawn + goal) / 2), side)
 
 
+def render_mesh_scene(path: Path, route: int = 0, size_px: int = 800) -> np.ndarray:
+    """Top-down RGB picture of a mesh scene file: the scene, route ``route``'s spawn (with its rays, facing the
+    goal) and goal."""
+    from reasan.eval.topdown import View, render_scene
+    from reasan.scene.mesh_scene import load_mesh_scene, read_scene_file
+
+    file = read_scene_file(path)
+    scene = load_mesh_scene(file.cfg)
+    center = scene.bounds_m[:, :2].mean(axis=0)
+    view = View((float(center[0]), float(center[1])), file.view_side_m, size_px)
+    pick = file.routes[route % len(file.routes)] if file.routes else None
+    spawn = np.asarray(pick.spawn_xy_m) if pick else center
+    goal = np.asarray(pick.goal_xy_m) if pick else None
+    yaw = float(np.arctan2(*(goal - spawn)[::-1])) if pick else 0.0
+    return render_scene(ObstacleLayout.empty(1, 1), view, spawn.tolist(), yaw, goal, mesh=scene)
+
+
 def render(name: str, seed: int = 0, size_px: int = 800) -> np.ndarray:
-    """Top-down RGB picture of the named scene (reasan.eval.topdown)."""
+    """Top-down RGB picture of the named scene (reasan.eval.topdown); a mesh scene shows route ``seed``."""
     from reasan.eval.topdown import View, render_scene
 
+    if name in MESH_SCENES:
+        scene_cfg(name)  # the name check
+        return render_mesh_scene(SCENE_CFG_DIR / f"{name}.toml", seed, size_px)
     scene = make_scene(name, seed)
     if scene.goal_xy is None:
         center, yaw = scene.spawn_xy, 0.0

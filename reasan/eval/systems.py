@@ -8,13 +8,18 @@ from pathlib import Path
 from reasan.errors import ReasanError
 from reasan.paths import MODELS_DIR, resolve_model_path
 
-SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot")
-EPISODE_S = {"scasparse": 15.0, "scadense": 15.0, "maze": 30.0, "dymaze": 30.0, "hold": 15.0, "multirobot": 30.0}
+SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot", "mesh")
+EPISODE_S = {"scasparse": 15.0, "scadense": 15.0, "maze": 30.0, "dymaze": 30.0, "hold": 15.0, "multirobot": 30.0,
+             "mesh": 40.0}
 REASAN, REA, PASS_THROUGH, END2END = "REASAN", "REA", "pass-through", "End2End"
 MODULE_NAMES = {"reasan": REASAN, "rea": REA, "pass-through": PASS_THROUGH, "passthrough": PASS_THROUGH,
                 "end2end": END2END}
 """--modules names (case-insensitive) -> system labels."""
 RAY_SOURCES = ("gt", "estimator")
+STATIC_RAYS = ("auto", "bvh", "primitives")
+"""How the rays meet static geometry: a BVH (reasan.raycast.bvh), the primitive kernels, or auto: the BVH for mesh
+scenes (they have no primitives), the primitives for layouts (on the CPU the culled kernels beat the BVH even in
+the 40 x 40 maze: docs/performance.md); bvh and primitives agree within 1e-4 m."""
 
 
 @dataclass
@@ -50,6 +55,11 @@ class ScenarioCfg:
     reaction_threshold_m_s: float = 0.3
     """multirobot: a reaction starts when |shield output - input command| (xy) rises above this."""
     onnx: bool = False
+    mesh_scene: str | None = None
+    """mesh: the scene file (TOML naming the mesh and its routes); None = the shipped office
+    (reasan/cfg/scenes/office.toml)."""
+    static_rays: str = "auto"
+    """A key of STATIC_RAYS."""
 
     @property
     def duration_s(self) -> float:
@@ -136,6 +146,12 @@ def check_cfg(cfg: ScenarioCfg) -> None:
         raise ReasanError(f"--episodes and --seeds must be at least 1 (got {cfg.episodes} and {len(cfg.seeds)})")
     if cfg.rays not in RAY_SOURCES:
         raise ReasanError(f"--rays {cfg.rays!r}; valid: {', '.join(RAY_SOURCES)}")
+    if cfg.static_rays not in STATIC_RAYS:
+        raise ReasanError(f"--static-rays {cfg.static_rays!r}; valid: {', '.join(STATIC_RAYS)}")
+    if cfg.scenario == "mesh" and cfg.static_rays == "primitives":
+        raise ReasanError("--static-rays primitives: a mesh scene has no primitives; use auto or bvh")
+    if cfg.mesh_scene is not None and cfg.scenario != "mesh":
+        raise ReasanError(f"--mesh-scene goes with the mesh scenario, not {cfg.scenario!r}")
     if cfg.scenario == "multirobot" and cfg.robots < 2:
         raise ReasanError(f"multirobot needs at least 2 robots (got --robots {cfg.robots})")
     if cfg.duration_s <= 0:

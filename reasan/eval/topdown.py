@@ -56,12 +56,29 @@ def _disc(img: np.ndarray, view: View, center: np.ndarray, radius_m: float, colo
     img[(rr - p[0]) ** 2 + (cc - p[1]) ** 2 <= rad ** 2] = color
 
 
+def _fill_triangles(img: np.ndarray, view: View, triangles_xy: np.ndarray, color) -> None:
+    """Paint the pixels whose centres lie in any of the triangles (T, 3, 2) m."""
+    px = view.to_px(triangles_xy)  # (T, 3, [row, col])
+    for tri in px[np.abs(np.cross(px[:, 1] - px[:, 0], px[:, 2] - px[:, 0])) > 1e-9]:
+        lo = np.clip(np.floor(tri.min(axis=0)).astype(int), 0, view.size_px - 1)
+        hi = np.clip(np.ceil(tri.max(axis=0)).astype(int), 0, view.size_px - 1)
+        rr, cc = np.meshgrid(np.arange(lo[0], hi[0] + 1) + 0.5, np.arange(lo[1], hi[1] + 1) + 0.5, indexing="ij")
+        p = np.stack([rr, cc], axis=-1)
+        side = [np.cross(tri[(i + 1) % 3] - tri[i], p - tri[i]) for i in range(3)]
+        inside = ((side[0] >= 0) & (side[1] >= 0) & (side[2] >= 0)) | ((side[0] <= 0) & (side[1] <= 0) & (side[2] <= 0))
+        img[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1][inside] = color
+
+
 def render_scene(layout: ObstacleLayout, view: View, robot_xy=(0.0, 0.0), robot_yaw_rad: float = 0.0,
-                 goal_xy=None, guidance: GuidanceField | None = None, rays: bool = True) -> np.ndarray:
-    """RGB image (size_px, size_px, 3) of world 0 of ``layout``."""
+                 goal_xy=None, guidance: GuidanceField | None = None, rays: bool = True, mesh=None) -> np.ndarray:
+    """RGB image (size_px, size_px, 3) of world 0 of ``layout`` and a reasan.scene.mesh_scene.MeshScene (its
+    pieces' footprints; its rays through reasan.raycast.bvh), in the same frame."""
     world = layout.select([0])
     img = np.empty((view.size_px, view.size_px, 3), np.uint8)
     img[:] = COLORS["floor"]
+    if mesh is not None:
+        soup = mesh.soup()
+        _fill_triangles(img, view, soup.vertices_m[soup.faces][..., :2].astype(np.float64), COLORS["static"])
     pixels = torch.as_tensor(view.pixel_centres_m(), dtype=torch.float32)
     for dynamic, color in ((False, "static"), (True, "dynamic")):
         keep = (world.dynamic[0] == dynamic) & (world.kind[0] >= 0)
@@ -83,9 +100,14 @@ def render_scene(layout: ObstacleLayout, view: View, robot_xy=(0.0, 0.0), robot_
     if rays:
         base = torch.tensor([[robot[0], robot[1], 0.3]])
         yaw = torch.tensor([robot_yaw_rad])
-        hits = cast_fan(fan_origins_w(base, yaw, layer_heights_m=(0.0,)), yaw, world.kind, world.center_xy_m,
-                        world.half_extent_m, world.yaw_rad, world.height_m, torch.zeros(1, world.max_obstacles, 2),
-                        reference_w=base)
+        origins = fan_origins_w(base, yaw, layer_heights_m=(0.0,))
+        hits = cast_fan(origins, yaw, world.kind, world.center_xy_m, world.half_extent_m, world.yaw_rad, world.height_m,
+                        torch.zeros(1, world.max_obstacles, 2), reference_w=base)
+        if mesh is not None:
+            from reasan.raycast.bvh import StaticBvh, cast_fan_bvh, nearer
+
+            hits = nearer(hits, cast_fan_bvh(origins, yaw, StaticBvh.shared(mesh.soup(), torch.zeros(1, 2)),
+                                             reference_w=base))
         dist = normalized_rays(hits.distance_m)[0].numpy() * 3.0
         angles = robot_yaw_rad - math.pi + np.arange(180) * (2 * math.pi / 180)
         for d, a in zip(dist, angles):

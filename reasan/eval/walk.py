@@ -1,4 +1,5 @@
-"""Locomotion evaluation in CPU MuJoCo: a scripted command tour and the randomised tracking benchmark."""
+"""Locomotion evaluation in CPU MuJoCo: a scripted command tour and the randomised tracking benchmark, on flat
+ground (the default) or on a terrain of reasan.scene.terrain (robots spread evenly over its difficulty rows)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import torch
 from reasan.deploy.policy import Policy
 from reasan.errors import ReasanError
 from reasan.tasks.loco import LocoEnv, LocoEnvCfg
+from reasan.tasks.loco_rough import LocoRoughEnv, LocoRoughEnvCfg
 
 
 @dataclass(frozen=True)
@@ -45,11 +47,23 @@ class TrackingResult:
     yaw_error_rad_s: float
 
 
-def eval_env_cfg(num_envs: int, episode_length_s: float, randomize: bool, seed: int) -> LocoEnvCfg:
-    cfg = LocoEnvCfg(num_envs=num_envs, seed=seed, backend="cpu", episode_length_s=episode_length_s)
+def eval_env_cfg(num_envs: int, episode_length_s: float, randomize: bool, seed: int,
+                 terrain: str = "flat") -> LocoEnvCfg:
+    """The plain loco cfg on flat ground; on another terrain kind its default tiles (TerrainCfg), robots held on
+    rows spread evenly over the difficulties (one robot: the middle row)."""
+    if terrain == "flat":
+        cfg = LocoEnvCfg(num_envs=num_envs, seed=seed, backend="cpu", episode_length_s=episode_length_s)
+    else:
+        cfg = LocoRoughEnvCfg(num_envs=num_envs, seed=seed, backend="cpu", episode_length_s=episode_length_s,
+                              terrain_curriculum=False)
+        cfg.terrain.kind = terrain
     cfg.domain_rand.enabled = randomize
     cfg.noise.enabled = randomize
     return cfg
+
+
+def make_env(cfg: LocoEnvCfg) -> LocoEnv:
+    return LocoRoughEnv(cfg) if isinstance(cfg, LocoRoughEnvCfg) else LocoEnv(cfg)
 
 
 def check_policy(policy: Policy, env: LocoEnv) -> None:
@@ -58,12 +72,14 @@ def check_policy(policy: Policy, env: LocoEnv) -> None:
     policy.check_obs_dim(int(env.get_observations()["actor"].shape[1]), "the loco task")
 
 
-def run_tour(policy: Policy, segments=WALK_TOUR, seed: int = 0, frame_callback=None) -> tuple[list[TrackingResult], int]:
-    """Drive one robot through ``segments``; return per-segment tracking and the number of falls.
+def run_tour(policy: Policy, segments=WALK_TOUR, seed: int = 0, frame_callback=None,
+             terrain: str = "flat") -> tuple[list[TrackingResult], int]:
+    """Drive one robot through ``segments`` on ``terrain`` (a TerrainCfg kind); return per-segment tracking and
+    the number of falls.
 
     ``frame_callback(env)`` is called after every policy step (for video)."""
     total_s = sum(s.duration_s for s in segments)
-    env = LocoEnv(eval_env_cfg(1, total_s + 1.0, randomize=False, seed=seed))
+    env = make_env(eval_env_cfg(1, total_s + 1.0, randomize=False, seed=seed, terrain=terrain))
     check_policy(policy, env)
     policy.reset()
     results, falls = [], 0
@@ -110,10 +126,10 @@ MAX_FALLS_PERCENT = 1.0
 
 
 def run_benchmark(policy: Policy, episodes: int = 100, episode_s: float = 20.0, segment_s: float = 4.0,
-                  seed: int = 0) -> dict:
-    """``episodes`` robots in parallel (randomised dynamics, pushes, sensor noise), each commanded through
-    ``episode_s / segment_s`` segments drawn from EVAL_CATEGORIES; returns mean errors per family and falls."""
-    env = LocoEnv(eval_env_cfg(episodes, episode_s + 1.0, randomize=True, seed=seed))
+                  seed: int = 0, terrain: str = "flat") -> dict:
+    """``episodes`` robots in parallel (randomised dynamics, pushes, sensor noise) on ``terrain``, each commanded
+    through ``episode_s / segment_s`` segments drawn from EVAL_CATEGORIES; returns mean errors per family and falls."""
+    env = make_env(eval_env_cfg(episodes, episode_s + 1.0, randomize=True, seed=seed, terrain=terrain))
     check_policy(policy, env)
     gen = torch.Generator().manual_seed(seed)
     names = list(EVAL_CATEGORIES)
@@ -150,6 +166,6 @@ def run_benchmark(policy: Policy, episodes: int = 100, episode_s: float = 20.0, 
         ok = (bar_lin is None or lin <= bar_lin) and (bar_yaw is None or yaw <= bar_yaw)
         table[n] = {"segments": len(lin_err[n]), "lin_error_m_s": lin, "yaw_error_rad_s": yaw, "pass": bool(ok)}
     falls_percent = 100.0 * float(fell.float().mean())
-    return {"episodes": episodes, "episode_s": episode_s, "falls_percent": falls_percent,
+    return {"episodes": episodes, "episode_s": episode_s, "terrain": terrain, "falls_percent": falls_percent,
             "falls_pass": falls_percent < MAX_FALLS_PERCENT,
             "pass": falls_percent < MAX_FALLS_PERCENT and all(row["pass"] for row in table.values()), "families": table}

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from reasan.raycast.culled import NearObstacles, cast_lidar_culled
+from reasan.raycast.culled import CULL_M, NearObstacles, cast_lidar_culled
 from reasan.raycast.lidar import noisy_ranges
 from reasan.raycast.lidar_grid import bin_points, hit_points_base
 from reasan.raycast.lidar_pattern import MOUNT_POS_BASE_M, RAYS_PER_FRAME, cached_pattern, directions_sensor_frame
@@ -50,12 +50,19 @@ class Mid360:
 
         return base_pos_w + quat_rotate(base_quat_w, self.mount[None] + self.drift_b)
 
-    def scan(self, base_pos_w: torch.Tensor, base_quat_w: torch.Tensor, near: NearObstacles) -> torch.Tensor:
+    def scan(self, base_pos_w: torch.Tensor, base_quat_w: torch.Tensor, near: NearObstacles,
+             static=None) -> torch.Tensor:
         """One frame (N, 30, 180) m from the base poses (wxyz quaternion) and each world's obstacles near the
-        base (``obstacles_within``); advances the pattern window."""
+        base (``obstacles_within``), and the static geometry of a reasan.raycast.bvh.StaticBvh where given (the
+        nearer hit counts; both capped at CULL_M); advances the pattern window."""
         dirs = self.directions()
         # the drift moves the true sensor origin; the points below are placed from the nominal mount
-        rng = cast_lidar_culled(self.origin_w(base_pos_w, base_quat_w), base_pos_w, base_quat_w, dirs, near)
+        origin = self.origin_w(base_pos_w, base_quat_w)
+        rng = cast_lidar_culled(origin, base_pos_w, base_quat_w, dirs, near)
+        if static is not None:
+            from reasan.raycast.bvh import cast_lidar_bvh
+
+            rng = torch.minimum(rng, cast_lidar_bvh(origin, base_quat_w, dirs, static, cap_m=CULL_M))
         rng = noisy_ranges(rng, LIDAR_RANGE_NOISE_M, LIDAR_MAX_RANGE_M, self.generator)
         points, valid = hit_points_base(self.mount, dirs, rng)
         self.window += 1

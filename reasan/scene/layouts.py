@@ -145,12 +145,7 @@ class ObstacleLayout:
         step = max(1, _SDF_CHUNK_ELEMS // max(1, n * k))
         for a in range(0, m, step):
             p = pts[:, a:a + step]
-            dx, dy = p[..., 0:1] - cx, p[..., 1:2] - cy  # (N, m', K)
-            qx = (c * dx + s * dy).abs() - hx
-            qy = (-s * dx + c * dy).abs() - hy
-            box = torch.hypot(qx.clamp(min=0), qy.clamp(min=0)) + torch.maximum(qx, qy).clamp(max=0)
-            cyl = torch.hypot(dx, dy) - hx
-            sd = torch.where(is_box, box, cyl)
+            sd = footprint_distance(p[..., 0:1] - cx, p[..., 1:2] - cy, is_box, c, s, hx, hy)  # (N, m', K)
             sd = torch.where(use[:, None, :], sd, torch.full_like(sd, math.inf))
             out[:, a:a + step] = sd.min(dim=-1).values
         return out
@@ -159,6 +154,43 @@ class ObstacleLayout:
         """(N, M) bool: point (N, M, 2) m lies inside an active footprint grown by inflate_m (Minkowski sum with a
         disc, so inflated box corners are rounded); the boundary counts as inside."""
         return self.signed_distance(points_xy, include_dynamic=include_dynamic) <= inflate_m
+
+    def footprint_gaps(self, xy: torch.Tensor) -> torch.Tensor:
+        """(N, K) distance, m, from each world's point xy (N, 2) to every slot's footprint (negative inside;
+        +inf for unused slots)."""
+        d = xy[:, None, :] - self.center_xy_m
+        gap = footprint_distance(d[..., 0], d[..., 1], self.kind == BOX, torch.cos(self.yaw_rad),
+                                 torch.sin(self.yaw_rad), self.half_extent_m[..., 0], self.half_extent_m[..., 1])
+        return torch.where(self.active, gap, torch.full_like(gap, math.inf))
+
+    def nearest(self, xy: torch.Tensor, k: int) -> torch.Tensor:
+        """Slot indices (N, min(k, K)) of each world's obstacles whose bounding circle is nearest to xy (N, 2)
+        (cheaper than footprint_gaps; used to cull before ray casting)."""
+        k = min(k, self.max_obstacles)
+        half = self.half_extent_m
+        radius = torch.where(self.kind == BOX, half.norm(dim=-1), half[..., 0])
+        gap = (self.center_xy_m - xy[:, None, :]).norm(dim=-1) - radius
+        gap = torch.where(self.active, gap, torch.full_like(gap, math.inf))
+        return gap.topk(k, dim=1, largest=False).indices
+
+    def take(self, idx: torch.Tensor) -> "ObstacleLayout":
+        """The slots idx (N, k) of each world as a k-slot layout."""
+        return ObstacleLayout(**{f.name: take_rows(getattr(self, f.name), idx) for f in fields(self)})
+
+
+def footprint_distance(dx, dy, is_box, cos_yaw, sin_yaw, half_x_m, half_y_m) -> torch.Tensor:
+    """Signed 2-D distance, m, of offsets (dx, dy) from footprint centres to the footprints (box: half sizes along
+    its yawed axes; cylinder: radius half_x_m); negative inside. All arguments broadcast."""
+    qx = (cos_yaw * dx + sin_yaw * dy).abs() - half_x_m
+    qy = (-sin_yaw * dx + cos_yaw * dy).abs() - half_y_m
+    box = torch.hypot(qx.clamp(min=0), qy.clamp(min=0)) + torch.maximum(qx, qy).clamp(max=0)
+    return torch.where(is_box, box, torch.hypot(dx, dy) - half_x_m)
+
+
+def take_rows(t: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """t (N, K, ...) rows idx (N, k) -> (N, k, ...)."""
+    view = idx.view(*idx.shape, *([1] * (t.ndim - 2))).expand(*idx.shape, *t.shape[2:])
+    return torch.gather(t, 1, view)
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -34,10 +34,15 @@ def add_obstacle_pool(spec: mujoco.MjSpec, num_slots: int, prefix: str = POOL_PR
                           group=OBSTACLE_GEOM_GROUP, rgba=[0.85, 0.45, 0.2, 1.0])
 
 
-def go2_model_with_obstacles(num_slots: int) -> mujoco.MjModel:
-    """The Go2 scene plus a pool of ``num_slots`` obstacle slots."""
+def go2_model_with_obstacles(num_slots: int, mesh_scene=None) -> mujoco.MjModel:
+    """The Go2 scene plus a pool of ``num_slots`` obstacle slots, and a reasan.scene.mesh_scene.MeshScene's
+    collision pieces where given (reasan.scene.mesh_mujoco)."""
     spec = mujoco.MjSpec.from_file(str(go2.MJCF_PATH))
     add_obstacle_pool(spec, num_slots)
+    if mesh_scene is not None:
+        from reasan.scene.mesh_mujoco import add_mesh_scene
+
+        add_mesh_scene(spec, mesh_scene)
     model = spec.compile()
     # The compiler marks geoms at their body's origin as "same frame" and then ignores geom_pos;
     # ours are moved per world through geom_pos (to hide the unused kind), so they must not be.

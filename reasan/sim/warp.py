@@ -72,7 +72,7 @@ class WarpSim(BatchedSim):
     backend = "warp"
 
     def __init__(self, model: mujoco.MjModel, num_worlds: int, joints: PdJoints, device: str | torch.device = "cuda",
-                 nconmax: int = 24, njmax: int = 96):
+                 nconmax: int | None = None, njmax: int | None = None):
         self.device = require_warp_backend(device)
         self._wp_device = warp_device(self.device)
         wp.init()
@@ -80,8 +80,12 @@ class WarpSim(BatchedSim):
         self.num_worlds = num_worlds
         self.joints = joints
         self.contact_body_names, force_adr = contact_sensor_layout(model)
+        # a geom on a height field makes up to 4 contacts (one on a plane): room for feet and calves on terrain
+        terrain = model.nhfield > 0
         host = mujoco.MjData(model)
         mujoco.mj_forward(model, host)
+        nconmax = max(nconmax or (64 if terrain else 24), host.ncon)  # put_data needs room for the host's contacts
+        njmax = max(njmax or (256 if terrain else 96), host.nefc)
         n_j = len(joints.qpos_index)
         with wp.ScopedDevice(self._wp_device):
             self._m = mjw.put_model(model, batch_sizes={name: num_worlds for name in PER_WORLD_MODEL_FIELDS})

@@ -16,7 +16,7 @@ import torch
 
 from reasan.errors import ReasanError
 from reasan.geometry import yaw_from_quat
-from reasan.interface import LOCO_OBS_LAYOUT
+from reasan.interface import LOCO_OBS_DIM, LOCO_OBS_LAYOUT
 from reasan.paths import resolve_model_path
 from reasan.robots.go2 import go2
 from reasan.scene.layouts import ObstacleLayout
@@ -138,15 +138,15 @@ class PhysicsBody(Body):
     """
 
     def __init__(self, num_worlds: int, num_obstacle_slots: int, loco_model: Path, seed: int, backend: str | None,
-                 sim_device: str, num_threads: int, domain_rand: bool):
+                 sim_device: str, num_threads: int, domain_rand: bool, mesh_scene=None):
         from reasan.policies.frozen import clamp_loco_command, load_frozen
         from reasan.scene.obstacles import ObstaclePool, go2_model_with_obstacles
         from reasan.sim import make_sim
-        from reasan.tasks.loco import ACTOR_OBS_DIM, LocoEnv, LocoEnvCfg, go2_pd_joints
+        from reasan.tasks.loco import LocoEnv, LocoEnvCfg, go2_pd_joints
 
         loco_model = resolve_model_path(loco_model)
         check_loco_layout(loco_model)
-        model = go2_model_with_obstacles(num_obstacle_slots)
+        model = go2_model_with_obstacles(num_obstacle_slots, mesh_scene)  # mesh_scene: reasan.scene.mesh_scene
         self.sim = make_sim(model, num_worlds, go2_pd_joints(model), backend=backend, device=sim_device,
                             num_threads=num_threads)
         cfg = LocoEnvCfg(num_envs=num_worlds, seed=seed, backend=backend, sim_device=sim_device)
@@ -154,7 +154,7 @@ class PhysicsBody(Body):
         cfg.domain_rand.push_vel_m_s = 0.0  # pushes would be collisions the shield cannot avoid
         self.loco = LocoEnv(cfg, self.sim)
         self.policy = load_frozen(loco_policy_path(loco_model), "loco", num_worlds, device=self.sim.device)
-        self.policy.check_obs_dim(ACTOR_OBS_DIM, "the loco task inside the shield")
+        self.policy.check_obs_dim(LOCO_OBS_DIM, "the loco task inside the shield")
         self._clamp = clamp_loco_command
         self.pool = ObstaclePool(self.sim)
         names = self.sim.contact_body_names

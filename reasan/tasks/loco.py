@@ -21,8 +21,6 @@ from reasan.tasks import rewards as R
 from reasan.tasks.commands import next_range_fraction, sample_velocity_commands, scale_range, uniform
 from reasan.tasks.env import BatchedEnv
 
-ACTOR_OBS_LAYOUT, ACTOR_OBS_DIM = LOCO_OBS_LAYOUT, LOCO_OBS_DIM
-"""Actor observation (45) in the release's order: (name, size, scale), defined in reasan.interface."""
 CRITIC_EXTRA_LAYOUT = (
     ("base_lin_vel_b", 3, 2.0),
     ("foot_contact", 4, 1.0),
@@ -31,7 +29,7 @@ CRITIC_EXTRA_LAYOUT = (
     ("foot_pos_rel_base_w", 12, 1.0),
 )
 """Critic = noise-free actor obs + these (88 in all)."""
-CRITIC_OBS_DIM = ACTOR_OBS_DIM + sum(size for _, size, _ in CRITIC_EXTRA_LAYOUT)
+CRITIC_OBS_DIM = LOCO_OBS_DIM + sum(size for _, size, _ in CRITIC_EXTRA_LAYOUT)
 
 
 @dataclass
@@ -229,11 +227,11 @@ class LocoEnv(BatchedEnv):
         self._foot_vel_cols = torch.cat([torch.arange(sim.sensor_slice(f"vel_{b}").start, sim.sensor_slice(f"vel_{b}").stop)
                                          for b in go2.FOOT_BODIES]).to(dev)
         self._robot_geoms = torch.tensor([g for g in range(model.ngeom) if model.geom_bodyid[g] != 0], device=dev)
-        self._obs_scales = torch.tensor([s for _, size, s in ACTOR_OBS_LAYOUT for _ in range(size)], device=dev)
+        self._obs_scales = torch.tensor([s for _, size, s in LOCO_OBS_LAYOUT for _ in range(size)], device=dev)
         noise = self.cfg.noise
         per_term = {"base_ang_vel_b": noise.ang_vel, "projected_gravity": noise.gravity,
                     "joint_pos_minus_default": noise.joint_pos, "joint_vel": noise.joint_vel}
-        self._obs_noise = torch.tensor([per_term.get(name, 0.0) for name, size, _ in ACTOR_OBS_LAYOUT for _ in range(size)],
+        self._obs_noise = torch.tensor([per_term.get(name, 0.0) for name, size, _ in LOCO_OBS_LAYOUT for _ in range(size)],
                                        device=dev) * float(noise.enabled)
 
     def _rand(self, low, high, shape) -> torch.Tensor:
@@ -381,8 +379,9 @@ class LocoEnv(BatchedEnv):
         sim = self.sim
         sim.reset(env_ids)
         qpos = sim.qpos[env_ids]
-        qpos[:, 0:2] = 0.0
-        qpos[:, 2] = go2.BASE_INIT_HEIGHT_M
+        spawn_xy, ground_z = self._spawn_ground(env_ids)
+        qpos[:, 0:2] = spawn_xy.to(qpos)
+        qpos[:, 2] = ground_z.to(qpos) + go2.BASE_INIT_HEIGHT_M
         qpos[:, 3:7] = quat_from_yaw(yaw_rad).to(qpos)
         scale = self._rand(*dr.reset_joint_scale_range, (k, go2.NUM_JOINTS)) if dr.enabled else 1.0
         joint_pos = torch.maximum(torch.minimum(self.default_joint_pos * scale, self.soft_limits[:, 1]), self.soft_limits[:, 0])
@@ -395,11 +394,17 @@ class LocoEnv(BatchedEnv):
             wrench[:, self._base_body, 3:6] = self._rand(-dr.external_torque_nm, dr.external_torque_nm, (k, 3)).to(wrench)
             sim.xfrc_applied[env_ids] = wrench
         sim.forward(env_ids)
-        self.spawn_xy[env_ids] = 0.0
+        self.spawn_xy[env_ids] = spawn_xy
         for buf in (self.actions, self.prev_actions, self.air_time_s, self.last_air_time_s, self.peak_swing_height_m):
             buf[env_ids] = 0.0
         self.first_contact[env_ids] = False
         self._refresh_kinematics()
+
+    def _spawn_ground(self, env_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Where these robots spawn, xy (k, 2) m, and the ground height there (k,) m: the world origin on the
+        flat floor here; a terrain task picks tiles."""
+        k = int(env_ids.numel())
+        return torch.zeros(k, 2, device=self.device), torch.zeros(k, device=self.device)
 
     def drive(self, actions: torch.Tensor) -> torch.Tensor:
         """Step physics under joint actions (N, 12) outside this env's own rewards and resets (an upper
@@ -411,13 +416,18 @@ class LocoEnv(BatchedEnv):
     def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float]:
         cur = self.cfg.curriculum
         walked = torch.linalg.vector_norm(self.base_pos_w[env_ids, :2] - self.spawn_xy[env_ids], dim=1)
-        level = self.levels[env_ids] + (walked > cur.promote_distance_m).long() - (walked < cur.demote_distance_m).long()
+        down = self._demoted(env_ids, walked)
+        level = self.levels[env_ids] + ((walked > cur.promote_distance_m) & ~down).long() - down.long()
         beyond = level >= cur.num_levels
         random_level = torch.randint(0, cur.num_levels, level.shape, generator=self.generator, device=self.device)
         self.levels[env_ids] = torch.where(beyond, random_level, level.clamp(min=0))
         mean_level = float(self.levels.float().mean())
         self.gait_terms_on = self.gait_terms_on or mean_level >= cur.gait_switch_mean_level
         return {"/curriculum/mean_level": mean_level, "/curriculum/gait_terms_on": float(self.gait_terms_on)}
+
+    def _demoted(self, env_ids: torch.Tensor, walked_m: torch.Tensor) -> torch.Tensor:
+        """Which of these ending episodes (k,) go one level down: those that walked less than the demotion distance."""
+        return walked_m < self.cfg.curriculum.demote_distance_m
 
     def _update_command_ranges(self, env_ids: torch.Tensor) -> dict[str, float]:
         """Grow the command ranges when the episodes ending now track well (CommandCurriculumCfg)."""

@@ -26,7 +26,7 @@ from reasan.raycast.fan_torch import cast_fan_single_origin
 from reasan.robots.go2 import go2
 from reasan.scene.layouts import BOX, DYNAMIC_HEIGHT_M, DYNAMIC_SHAPES, ObstacleLayout
 from reasan.scene.motion import MotionCfg, PingPong
-from reasan.scene.slots import obstacle_gaps, take_rows, take_slots
+from reasan.scene.layouts import take_rows
 from reasan.tasks import rewards as R
 from reasan.tasks.commands import uniform
 from reasan.tasks.env import BatchedEnv
@@ -198,8 +198,8 @@ class NavEnv(BatchedEnv, RaySensing):
         pos, yaw = body.base_pos_w[rows], body.base_yaw_rad[rows]
         layout = self.layout if ids is None else self.layout.select(ids)
         k = min(cfg.scene.nearest_for_rays, layout.max_obstacles)
-        near = obstacle_gaps(layout, pos[:, :2]).topk(k, dim=1, largest=False).indices
-        near_layout = take_slots(layout, near)
+        near = layout.footprint_gaps(pos[:, :2]).topk(k, dim=1, largest=False).indices
+        near_layout = layout.take(near)
         vel_w = torch.zeros_like(layout.center_xy_m)
         vel_w[:, self.dynamic_slots] = self.motion.velocity_xy[rows]
         hits = cast_fan_single_origin(pos, yaw, near_layout.kind, near_layout.center_xy_m, near_layout.half_extent_m,
@@ -381,12 +381,12 @@ class NavEnv(BatchedEnv, RaySensing):
         lay = self.layout.select(env_ids)
         if self.num_pool_static == self.num_static:
             return lay
-        static = take_slots(lay, torch.arange(self.num_static, device=self.device).expand(len(env_ids), -1))
-        gaps = obstacle_gaps(static, torch.zeros(len(env_ids), 2, device=self.device))
+        static = lay.take(torch.arange(self.num_static, device=self.device).expand(len(env_ids), -1))
+        gaps = static.footprint_gaps(torch.zeros(len(env_ids), 2, device=self.device))
         order = gaps.topk(self.num_pool_static, dim=1, largest=False)
-        near = take_slots(static, order.indices)
+        near = static.take(order.indices)
         near.kind[order.values > self.cfg.scene.physics_static_radius_m] = -1
-        dyn = take_slots(lay, self.dynamic_slots.expand(len(env_ids), -1))
+        dyn = lay.take(self.dynamic_slots.expand(len(env_ids), -1))
         return ObstacleLayout.cat_slots([near, dyn])
 
     def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float]:

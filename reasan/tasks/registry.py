@@ -38,6 +38,18 @@ def _loco_stage2_cfg():
     return loco_stage2_cfg()
 
 
+def _loco_rough_env(cfg):
+    from reasan.tasks.loco_rough import LocoRoughEnv
+
+    return LocoRoughEnv(cfg)
+
+
+def _loco_rough_cfg():
+    from reasan.tasks.loco_rough import LocoRoughEnvCfg
+
+    return LocoRoughEnvCfg()
+
+
 def _shield_env(cfg):
     from reasan.tasks.shield import ShieldEnv
 
@@ -79,6 +91,8 @@ TASKS: dict[str, TaskSpec] = {
                  _loco_cfg, AgentCfg, _loco_env),
         TaskSpec("loco-stage2", "Go2 velocity tracking, stage 2 (heavier payloads, stronger pushes)", "loco",
                  _loco_stage2_cfg, AgentCfg, _loco_env),
+        TaskSpec("loco-rough", "Go2 velocity tracking on rough ground (1-3 cm by curriculum row); resumes a loco run",
+                 "loco", _loco_rough_cfg, AgentCfg, _loco_rough_env),
         TaskSpec("shield", "Safety shield, stage 1: static obstacles, random commands", "shield",
                  _shield_cfg, RayAgentCfg, _shield_env),
         TaskSpec("shield-stage2", "Safety shield, stage 2: + SoftChase obstacles by level, returning commands",

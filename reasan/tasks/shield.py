@@ -25,7 +25,7 @@ from reasan.raycast.fan_torch import cast_fan_single_origin
 from reasan.robots.go2 import go2
 from reasan.scene.layouts import DYNAMIC_HEIGHT_M, DYNAMIC_SHAPES, ObstacleLayout, softchase_static
 from reasan.scene.motion import MotionCfg, SoftChase
-from reasan.scene.slots import nearest_obstacles, take_rows
+from reasan.scene.layouts import take_rows
 from reasan.tasks import rewards as R
 from reasan.tasks.bodies import Body
 from reasan.tasks.commands import uniform
@@ -172,12 +172,12 @@ class ShieldEnv(BatchedEnv, RaySensing):
         rows = slice(None) if ids is None else ids
         pos, yaw = body.base_pos_w[rows], body.base_yaw_rad[rows]
         layout = self.layout if ids is None else self.layout.select(ids)
-        near = nearest_obstacles(layout, pos[:, :2], cfg.scene.nearest_for_rays)
+        near = layout.nearest(pos[:, :2], cfg.scene.nearest_for_rays)
         vel_w = torch.zeros_like(layout.center_xy_m)
         vel_w[:, self.dynamic_slots] = self.motion.velocity_xy[rows]
-        hits = cast_fan_single_origin(pos, yaw, take_rows(layout.kind, near), take_rows(layout.center_xy_m, near),
-                                      take_rows(layout.half_extent_m, near), take_rows(layout.yaw_rad, near),
-                                      take_rows(layout.height_m, near), take_rows(vel_w, near))
+        lay = layout.take(near)
+        hits = cast_fan_single_origin(pos, yaw, lay.kind, lay.center_xy_m, lay.half_extent_m, lay.yaw_rad,
+                                      lay.height_m, take_rows(vel_w, near))
         layer = hits.distance_m.clamp(max=cfg.critic_ray_clip_m)  # (k, 3, R)
         best = layer.argmin(dim=1, keepdim=True)
         hit_slot = torch.gather(hits.obstacle_id, 1, best).squeeze(1).long()  # index into `near`, -1 = miss

@@ -23,7 +23,7 @@ def in_tmp(tmp_path, monkeypatch):
 
 def test_train_unknown_task(capsys, cli_error):
     msg = cli_error(train_cli.main, ["walk"])
-    assert "unknown task 'walk'" in msg and "valid tasks: loco, loco-stage2, shield" in msg
+    assert "unknown task 'walk'" in msg and "valid tasks: loco, loco-stage2, loco-rough, shield" in msg
 
 
 def test_train_nav_without_a_shield_names_the_missing_model(capsys, cli_error):

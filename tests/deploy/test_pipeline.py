@@ -23,7 +23,8 @@ from reasan.errors import ReasanError
 from reasan.policies.frozen import clamp_loco_command
 from reasan.robots.go2 import go2
 from reasan.sim.actuator import joint_targets, smooth_action
-from reasan.tasks.loco import ACTOR_OBS_LAYOUT, LocoEnvCfg
+from reasan.interface import LOCO_OBS_LAYOUT
+from reasan.tasks.loco import LocoEnvCfg
 
 
 class TinyEstimator(nn.Module):
@@ -78,8 +79,8 @@ def random_sensors(rng, **extra) -> Sensors:
 
 
 def loco_obs(s: Sensors, command: torch.Tensor, prev: torch.Tensor) -> torch.Tensor:
-    """The loco observation as reasan.tasks.loco builds it (raw terms x ACTOR_OBS_LAYOUT scales)."""
-    scales = torch.tensor([c for _, size, c in ACTOR_OBS_LAYOUT for _ in range(size)])
+    """The loco observation as reasan.tasks.loco builds it (raw terms x LOCO_OBS_LAYOUT scales)."""
+    scales = torch.tensor([c for _, size, c in LOCO_OBS_LAYOUT for _ in range(size)])
     f = lambda x: torch.as_tensor(np.asarray(x), dtype=torch.float32).reshape(1, -1)  # noqa: E731
     raw = torch.cat([f(s.gyro), f(s.gravity), clamp_loco_command(command),
                      f(s.joint_pos) - f(go2.DEFAULT_JOINT_POS_RAD), f(s.joint_vel), prev], dim=1)

@@ -88,3 +88,20 @@ def test_eval_env_cfg_flags():
     assert not cfg.domain_rand.enabled and not cfg.noise.enabled
     cfg = walk.eval_env_cfg(3, 5.0, randomize=True, seed=7)
     assert cfg.domain_rand.enabled and cfg.noise.enabled
+
+
+def test_eval_env_cfg_on_terrain_holds_robots_spread_over_the_rows():
+    cfg = walk.eval_env_cfg(10, 5.0, randomize=False, seed=7, terrain="rough")
+    assert cfg.terrain.kind == "rough" and not cfg.terrain_curriculum and cfg.backend == "cpu"
+    env = walk.make_env(cfg)
+    assert env.sim.model.nhfield == 1
+    assert env.terrain_rows(env.levels).tolist() == list(range(10))  # one robot per difficulty row
+
+
+def test_run_benchmark_on_rough_terrain(exported):
+    episodes = 4
+    policy = TorchOnnxPolicy(exported / "policy.onnx", batch=episodes)
+    summary = run_benchmark(policy, episodes=episodes, episode_s=2.0, segment_s=2.0, seed=0, terrain="rough")
+    assert summary["terrain"] == "rough" and set(summary["families"]) == set(EVAL_CATEGORIES)
+    counted = sum(row["segments"] for row in summary["families"].values())
+    assert counted == round(episodes * (1 - summary["falls_percent"] / 100))

@@ -16,7 +16,8 @@ from reasan.deploy.policy import OnnxPolicy
 from reasan.policies.runners import TorchOnnxPolicy, TorchPolicy, build_actor, load_policy
 from reasan.errors import ReasanError
 from reasan.robots.go2 import go2
-from reasan.tasks.loco import ACTOR_OBS_LAYOUT, LocoEnv
+from reasan.interface import LOCO_OBS_LAYOUT
+from reasan.tasks.loco import LocoEnv
 from reasan.train.checkpoint import load_checkpoint
 
 
@@ -42,7 +43,7 @@ def test_onnx_metadata(exported):
     assert meta["kp"] == 35.0 and meta["kd"] == 0.5
     assert meta["action_scale"] == 0.25 and meta["hip_scale_factor"] == 0.5 and meta["action_smoothing"] == 0.8
     assert meta["policy_dt_s"] == pytest.approx(0.02)
-    assert meta["obs_layout"] == [{"name": n, "size": s, "scale": c} for n, s, c in ACTOR_OBS_LAYOUT]
+    assert meta["obs_layout"] == [{"name": n, "size": s, "scale": c} for n, s, c in LOCO_OBS_LAYOUT]
     assert sum(e["size"] for e in meta["obs_layout"]) == meta["obs_dim"] == 45
     assert meta["command_scale"] == [2.0, 2.0, 0.25]
     assert meta["unitree_motor_index"] == list(go2.UNITREE_MOTOR_INDEX)

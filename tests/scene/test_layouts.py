@@ -105,6 +105,28 @@ def test_occupied_hand_cases_rotated_box_and_cylinder():
     assert sd[0, 4].item() == pytest.approx(-0.05, abs=1e-5) and math.isinf(sd[1, 0].item())
 
 
+def test_footprint_gaps_nearest_and_take_per_world():
+    # World 0: box half (1.0, 0.2) yawed 90 deg at (3, 0), cylinder r 0.5 at (0, 2), unused slot; world 1: a
+    # cylinder r 1 at (-4, 0) and two unused slots.
+    lay = ObstacleLayout.from_numpy(
+        kind=[[1, 0, -1], [0, -1, -1]], center_xy_m=[[[3.0, 0.0], [0.0, 2.0], [0, 0]], [[-4.0, 0.0], [0, 0], [0, 0]]],
+        half_extent_m=[[[1.0, 0.2], [0.5, 0.5], [0, 0]], [[1.0, 1.0], [0, 0], [0, 0]]],
+        yaw_rad=[[math.pi / 2, 0.0, 0.0], [0.0, 0.0, 0.0]], height_m=[[1.0, 1.0, 0.0], [1.0, 0.0, 0.0]],
+        dynamic=[[False, True, False], [False, False, False]])
+    xy = torch.tensor([[0.0, 0.0], [-4.5, 0.0]])
+    gaps = lay.footprint_gaps(xy)
+    # the yawed box's near face is at x = 3 - 0.2; the second point is inside world 1's cylinder
+    assert gaps[0, :2].tolist() == pytest.approx([2.8, 1.5], abs=1e-5) and math.isinf(gaps[0, 2].item())
+    assert gaps[1, 0].item() == pytest.approx(-0.5, abs=1e-5) and math.isinf(gaps[1, 1].item())
+    # bounding circles: the box's is sqrt(1.04) around (3, 0), so the cylinder (gap 1.5) is nearer in world 0
+    near = lay.nearest(xy, 2)
+    assert near[0].tolist() == [1, 0] and near[1, 0].item() == 0
+    picked = lay.take(near)
+    assert picked.max_obstacles == 2 and picked.kind[0].tolist() == [0, 1] and bool(picked.dynamic[0, 0])
+    assert torch.equal(picked.center_xy_m[1, 0], torch.tensor([-4.0, 0.0]))
+    assert lay.nearest(xy, 10).shape == (2, 3)
+
+
 def test_softchase_spawn_clear_and_structure():
     lay = softchase_static(32, 0)
     origin = torch.zeros(32, 1, 2)
@@ -204,13 +226,19 @@ def test_sca_spacing_start_goal_and_clearance():
         _dynamic_start_clear_of_static(lay)
 
 
-def test_every_scene_file_names_a_known_generator():
+def test_every_scene_file_names_a_known_generator_or_is_a_mesh_scene():
     import tomllib
     from pathlib import Path
+
+    from reasan.scene.mesh_scene import read_scene_file
 
     files = sorted((Path(__file__).resolve().parents[2] / "reasan/cfg/scenes").glob("*.toml"))
     assert files
     for f in files:
-        assert scene_generators.generator(tomllib.loads(f.read_text())["generator"]) in scene_generators.GENERATORS.values()
+        name = tomllib.loads(f.read_text())["generator"]
+        if name == "mesh":
+            assert read_scene_file(f).cfg is not None
+        else:
+            assert scene_generators.generator(name) in scene_generators.GENERATORS.values()
     with pytest.raises(ValueError, match="unknown scene generator 'nope'; valid: softchase_static"):
         scene_generators.generator("nope")

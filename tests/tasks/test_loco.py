@@ -11,7 +11,8 @@ import torch
 from reasan.geometry import quat_rotate_inverse
 from reasan.robots.go2 import go2
 from reasan.interface import LOCO_COMMAND_SCALE
-from reasan.tasks.loco import ACTOR_OBS_DIM, ACTOR_OBS_LAYOUT, CRITIC_OBS_DIM, LocoEnv, LocoEnvCfg, loco_stage2_cfg
+from reasan.interface import LOCO_OBS_DIM, LOCO_OBS_LAYOUT
+from reasan.tasks.loco import CRITIC_OBS_DIM, LocoEnv, LocoEnvCfg, loco_stage2_cfg
 from reasan.tasks.registry import TASKS, get_task
 from reasan.errors import ReasanError
 
@@ -20,7 +21,7 @@ DT = go2.POLICY_DT_S
 
 def slices():
     out, start = {}, 0
-    for name, size, _ in ACTOR_OBS_LAYOUT:
+    for name, size, _ in LOCO_OBS_LAYOUT:
         out[name] = slice(start, start + size)
         start += size
     return out
@@ -51,8 +52,8 @@ def clean_env(make_loco_cfg):
 
 
 def test_layout_sizes():
-    assert ACTOR_OBS_DIM == 45 and CRITIC_OBS_DIM == 88
-    assert [name for name, _, _ in ACTOR_OBS_LAYOUT] == [
+    assert LOCO_OBS_DIM == 45 and CRITIC_OBS_DIM == 88
+    assert [name for name, _, _ in LOCO_OBS_LAYOUT] == [
         "base_ang_vel_b", "projected_gravity", "command_lin_vel_xy", "command_ang_vel_z",
         "joint_pos_minus_default", "joint_vel", "last_action"]
     assert LOCO_COMMAND_SCALE == (2.0, 2.0, 0.25)
