@@ -208,7 +208,7 @@ def main(argv=None) -> None:
     p.add_argument("--onnx", action="store_true", help="navigation scenarios: one ONNX pipeline per world instead of "
                                                        "batched torch policies")
     p.add_argument("--episode-s", type=float, default=None, help="navigation scenarios: episode time (default 15 s "
-                                                                   "Sca*/hold, 30 s maze/dymaze/multirobot)")
+                                                                   "Sca*/hold, 30 s maze/dymaze/multirobot, 40 s mesh)")
     p.add_argument("--robots", type=int, default=2, help="multirobot: robots per episode")
     p.add_argument("--plot", type=Path, default=None, help="navigation scenarios: PNG of world 0 (top-down with rays "
                                                             "and commands, commands before/after the shield over time)")

@@ -9,7 +9,6 @@ import numpy as np
 import torch
 
 from reasan.eval.systems import ScenarioCfg
-from reasan.scene.generators import generator as scene_generator
 from reasan.scene.layouts import BOX, ObstacleLayout
 from reasan.scene.mesh_scene import MeshScene
 
@@ -48,11 +47,10 @@ class SceneBatch:
 
 
 def _generated(name: str, n: int, seed: int):
-    from reasan.eval.scenes import scene_cfg
+    from reasan.eval.scenes import scene_cfg, scene_generator_params
 
-    cfg = scene_cfg(name)
-    params = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg["params"].items()}
-    return scene_generator(cfg["generator"])(n, seed, **params), params
+    generator, params = scene_generator_params(name, scene_cfg(name))
+    return generator(n, seed, **params), params
 
 
 def _sca_legs(pos: np.ndarray, spawn: np.ndarray, goal: np.ndarray) -> np.ndarray:

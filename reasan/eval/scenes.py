@@ -56,18 +56,26 @@ def _open_guidance(layout: ObstacleLayout, goal: np.ndarray, side_m: float, cent
     return GuidanceField(occ, GUIDE_CELL_M, origin, goal_cell)
 
 
+def scene_generator_params(name: str, cfg: dict, overrides: dict | None = None) -> tuple:
+    """The generator a scene file names and its keyword arguments ([params], then ``overrides``); a key the
+    generator does not take is a one-line error listing the valid ones."""
+    generator = scene_generator(cfg["generator"])
+    params = {k: tuple(v) if isinstance(v, list) else v for k, v in {**cfg["params"], **(overrides or {})}.items()}
+    valid = set(inspect.signature(generator).parameters) - {"num_worlds", "seed"}
+    unknown = sorted(set(params) - valid)
+    if unknown:
+        raise ReasanError(f"scene {name!r}: unknown parameter(s) {', '.join(unknown)} in "
+                          f"{SCENE_CFG_DIR / (name + '.toml')}; valid: {', '.join(sorted(valid))}")
+    return generator, params
+
+
 def make_scene(name: str, seed: int = 0, overrides: dict | None = None) -> Scene:
     """One world of the named scene; ``overrides`` replace entries of the TOML's [params]."""
     cfg = scene_cfg(name)
     if name in MESH_SCENES:
         raise ReasanError(f"scene {name!r} is a mesh scene, not an obstacle layout: read it with "
                           f"reasan.scene.mesh_scene.read_scene_file / load_mesh_scene, draw it with render")
-    generator = scene_generator(cfg["generator"])
-    params = {k: tuple(v) if isinstance(v, list) else v for k, v in {**cfg["params"], **(overrides or {})}.items()}
-    valid = set(inspect.signature(generator).parameters) - {"num_worlds", "seed"}
-    unknown = sorted(set(params) - valid)
-    if unknown:
-        raise ReasanError(f"scene {name!r}: unknown parameter(s) {', '.join(unknown)}; valid: {', '.join(sorted(valid))}")
+    generator, params = scene_generator_params(name, cfg, overrides)
     out = generator(1, seed, **params)
     side = float(cfg["view_side_m"])
     if not isinstance(out, tuple):

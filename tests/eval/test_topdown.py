@@ -40,3 +40,15 @@ def test_scene_parameters_come_from_cfg_and_are_checked():
         make_scene("maze", overrides={"rowz": 3})
     maze = make_scene("maze", seed=0, overrides={"rows": 8, "cols": 8})
     assert maze.guidance is not None and maze.goal_xy is not None
+
+
+def test_a_mistyped_scene_file_key_is_one_line_in_scenario_runs_too(monkeypatch, tmp_path):
+    import reasan.eval.scenes as scenes
+    from reasan.eval.scene_batch import scene_batch
+    from reasan.eval.systems import ScenarioCfg
+
+    (tmp_path / "scasparse.toml").write_text((scenes.SCENE_CFG_DIR / "scasparse.toml").read_text()
+                                             .replace("[params]", "[params]\nspacing_mm = 3"))
+    monkeypatch.setattr(scenes, "SCENE_CFG_DIR", tmp_path)
+    with pytest.raises(ReasanError, match=r"unknown parameter\(s\) spacing_mm in .*scasparse.toml; valid: "):
+        scene_batch(ScenarioCfg(scenario="scasparse", episodes=2), seed=0)
