@@ -60,7 +60,7 @@ def checkpoint_path(trained_run):
 
 def small_loco_cfg(num_envs: int = 4, clean: bool = True, seed: int = 0):
     """A LocoEnvCfg for tests: few envs, one sim thread, optionally no noise and no domain randomisation."""
-    from reasan.tasks.loco import LocoEnvCfg
+    from reasan.tasks.loco_cfg import LocoEnvCfg
 
     cfg = LocoEnvCfg(num_envs=num_envs, seed=seed, backend="cpu", num_threads=1)
     if clean:

@@ -8,7 +8,7 @@ from reasan import config
 from reasan.cli.train import TrainCfg
 from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg
-from reasan.tasks.loco import LocoEnvCfg
+from reasan.tasks.loco_cfg import LocoEnvCfg
 
 
 def test_nested_values_with_coercion():

@@ -59,7 +59,8 @@ def _policy_rates(task_name: str, env_cfg, env, device: str, steps: int, train_i
 
 def bench_sim(num_envs: int, backend: str | None, device: str, steps: int, threads: int, train_iterations: int) -> dict:
     from reasan.robots.go2 import go2
-    from reasan.tasks.loco import LocoEnv, LocoEnvCfg
+    from reasan.tasks.loco import LocoEnv
+    from reasan.tasks.loco_cfg import LocoEnvCfg
 
     cfg = LocoEnvCfg(num_envs=num_envs, backend=backend, num_threads=threads)
     env = LocoEnv(cfg)

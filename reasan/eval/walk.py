@@ -10,7 +10,8 @@ import torch
 
 from reasan.deploy.policy import Policy
 from reasan.errors import ReasanError
-from reasan.tasks.loco import LocoEnv, LocoEnvCfg
+from reasan.tasks.loco import LocoEnv
+from reasan.tasks.loco_cfg import LocoEnvCfg
 from reasan.tasks.loco_rough import LocoRoughEnv, LocoRoughEnvCfg
 
 

@@ -14,7 +14,8 @@ import torch
 
 from reasan.scene.terrain import TerrainCfg, check_terrain_cfg, go2_model_with_terrain
 from reasan.sim import make_sim
-from reasan.tasks.loco import LocoEnv, LocoEnvCfg, go2_pd_joints
+from reasan.tasks.loco import LocoEnv, go2_pd_joints
+from reasan.tasks.loco_cfg import LocoEnvCfg
 
 
 @dataclass

@@ -27,13 +27,13 @@ def _loco_env(cfg):
 
 
 def _loco_cfg():
-    from reasan.tasks.loco import LocoEnvCfg
+    from reasan.tasks.loco_cfg import LocoEnvCfg
 
     return LocoEnvCfg()
 
 
 def _loco_stage2_cfg():
-    from reasan.tasks.loco import loco_stage2_cfg
+    from reasan.tasks.loco_cfg import loco_stage2_cfg
 
     return loco_stage2_cfg()
 

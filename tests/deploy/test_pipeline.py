@@ -24,7 +24,7 @@ from reasan.policies.frozen import clamp_loco_command
 from reasan.robots.go2 import go2
 from reasan.sim.actuator import joint_targets, smooth_action
 from reasan.interface import LOCO_OBS_LAYOUT
-from reasan.tasks.loco import LocoEnvCfg
+from reasan.tasks.loco_cfg import LocoEnvCfg
 
 
 class TinyEstimator(nn.Module):

@@ -6,7 +6,8 @@ import torch
 pytest.importorskip("mujoco_warp")
 import warp as wp  # noqa: E402
 
-from reasan.tasks.loco import LocoEnv, LocoEnvCfg  # noqa: E402
+from reasan.tasks.loco import LocoEnv  # noqa: E402
+from reasan.tasks.loco_cfg import LocoEnvCfg  # noqa: E402
 
 BASE_POS_TOL_M = 1e-4
 """Base position agreement after 1 s; float32 (warp) vs float64 (cpu) drift stays far below this."""

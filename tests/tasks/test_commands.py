@@ -4,7 +4,8 @@ import pytest
 import torch
 
 from reasan.tasks.commands import next_range_fraction, sample_velocity_commands, scale_range
-from reasan.tasks.loco import LocoEnv, LocoEnvCfg
+from reasan.tasks.loco import LocoEnv
+from reasan.tasks.loco_cfg import LocoEnvCfg
 
 
 def test_samples_stay_in_range_and_standing_commands_are_all_zero():

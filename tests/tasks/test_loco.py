@@ -12,7 +12,8 @@ from reasan.geometry import quat_rotate_inverse
 from reasan.robots.go2 import go2
 from reasan.interface import LOCO_COMMAND_SCALE
 from reasan.interface import LOCO_OBS_DIM, LOCO_OBS_LAYOUT
-from reasan.tasks.loco import CRITIC_OBS_DIM, LocoEnv, LocoEnvCfg, loco_stage2_cfg
+from reasan.tasks.loco import CRITIC_OBS_DIM, LocoEnv
+from reasan.tasks.loco_cfg import LocoEnvCfg, loco_stage2_cfg
 from reasan.tasks.registry import TASKS, get_task
 from reasan.errors import ReasanError
 
