@@ -1,5 +1,5 @@
 """Device names: one place that turns a user's device (``cuda``, ``cuda:1``, a ``torch.device``) into the
-indexed torch device and the warp device string that the kernels launch on."""
+indexed torch device and the warp device string that the kernels launch on; and the one place that imports warp."""
 
 from __future__ import annotations
 
@@ -8,6 +8,17 @@ import importlib.util
 import torch
 
 from reasan.errors import ReasanError
+
+
+def import_warp():
+    """The warp module, set to log warnings and errors only (no start-up banner, no line per loaded kernel
+    module), or None where warp is not installed. Call it before anything initialises warp."""
+    try:
+        import warp as wp
+    except ImportError:
+        return None
+    wp.config.log_level = wp.LOG_WARNING
+    return wp
 
 
 def torch_device(device: str | torch.device) -> torch.device:
@@ -46,8 +57,7 @@ def require_warp_backend(device: str | torch.device) -> torch.device:
         raise ReasanError(f"--backend warp on {device} but torch sees no CUDA device; use --backend cpu")
     dev = torch_device(device)
     if dev.type == "cpu":
-        import warp as wp
-
+        wp = import_warp()
         wp.init()
         if not wp.is_cpu_available():
             raise ReasanError("--backend warp on cpu needs warp's CPU runtime (warp-clang), which this warp install "

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from reasan.devices import warp_device
+from reasan.devices import import_warp, warp_device
 from reasan.errors import ReasanError
 from reasan.interface import NUM_RAYS
 from reasan.raycast.fan import MISS_DISTANCE_M, FanHits, fan_angles_rad
@@ -31,12 +31,7 @@ from reasan.raycast.primitives import ray_box
 from reasan.scene.layouts import ObstacleLayout
 from reasan.scene.triangles import TriangleSoup, layout_box_soup, static_box_mask
 
-try:
-    import warp as wp
-
-    wp.config.quiet = True
-except ImportError:
-    wp = None
+wp = import_warp()
 
 NO_GROUP = -1
 """world_group of a world without static geometry (its rays skip the mesh)."""

@@ -9,16 +9,11 @@ from dataclasses import dataclass
 
 import torch
 
-from reasan.devices import warp_device
+from reasan.devices import import_warp, warp_device
 from reasan.raycast.fan import LAYER_HEIGHTS_M, fan_angles_rad
 from reasan.raycast.primitives import ray_box, ray_cylinder
 
-try:
-    import warp as wp
-
-    wp.config.quiet = True
-except ImportError:
-    wp = None
+wp = import_warp()
 
 CULL_M = 3.6
 """Nothing farther than this (obstacle gap from the base origin, ray length) can reach the 3 m outputs:

@@ -15,17 +15,12 @@ from dataclasses import dataclass
 
 import torch
 
-from reasan.devices import warp_device
+from reasan.devices import import_warp, warp_device
 from reasan.interface import NUM_RAYS
 from reasan.errors import ReasanError
 from reasan.raycast.primitives import ray_box, ray_cylinder
 
-try:
-    import warp as wp
-
-    wp.config.quiet = True
-except ImportError:
-    wp = None
+wp = import_warp()
 
 LAYER_HEIGHTS_M = (0.0, 0.1, 0.2)
 """Heights of the three ray layers above the base origin."""

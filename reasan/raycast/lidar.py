@@ -10,16 +10,11 @@ from __future__ import annotations
 
 import torch
 
-from reasan.devices import warp_device
+from reasan.devices import import_warp, warp_device
 from reasan.errors import ReasanError
 from reasan.raycast.primitives import ray_box, ray_cylinder
 
-try:
-    import warp as wp
-
-    wp.config.quiet = True
-except ImportError:
-    wp = None
+wp = import_warp()
 
 LIDAR_MISS_M = 1.0e6
 

@@ -7,12 +7,9 @@ parameter of the first surface along the ray (the exit from inside, as MuJoCo's 
 
 from __future__ import annotations
 
-try:
-    import warp as wp
+from reasan.devices import import_warp
 
-    wp.config.quiet = True
-except ImportError:
-    wp = None
+wp = import_warp()
 
 if wp is not None:
 

@@ -13,14 +13,12 @@ import mujoco
 import numpy as np
 import torch
 
-from reasan.devices import require_warp_backend, warp_device
+from reasan.devices import import_warp, require_warp_backend, warp_device
 from reasan.errors import ReasanError
 from reasan.sim.batched import BatchedSim, PdJoints, contact_sensor_layout
 
+wp = import_warp()  # before anything initialises warp: no banner, no per-module compile lines
 try:
-    import warp as wp
-
-    wp.config.quiet = True  # before anything initialises warp: no banner, no per-module compile lines
     import mujoco_warp as mjw
 except ImportError:  # reported by WarpSim when asked for
     mjw = wp = None

@@ -113,9 +113,9 @@ def _backends() -> list[str]:
     """cpu, and warp where mujoco_warp and warp's CPU device are installed (CUDA is not needed)."""
     if importlib.util.find_spec("mujoco_warp") is None:
         return ["cpu"]
-    import reasan.sim.warp  # noqa: F401  (quiets warp before it initialises)
-    import warp as wp
+    from reasan.devices import import_warp
 
+    wp = import_warp()
     wp.init()
     return ["cpu", "warp"] if wp.is_cpu_available() else ["cpu"]
 

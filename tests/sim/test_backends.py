@@ -4,10 +4,12 @@ import pytest
 import torch
 
 pytest.importorskip("mujoco_warp")
-import warp as wp  # noqa: E402
+from reasan.devices import import_warp  # noqa: E402
 
 from reasan.tasks.loco import LocoEnv  # noqa: E402
 from reasan.tasks.loco_cfg import LocoEnvCfg  # noqa: E402
+
+wp = import_warp()
 
 BASE_POS_TOL_M = 1e-4
 """Base position agreement after 1 s; float32 (warp) vs float64 (cpu) drift stays far below this."""
