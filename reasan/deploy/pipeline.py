@@ -27,6 +27,7 @@ import onnxruntime as ort
 
 from reasan.artifacts import onnx_session, sha256_file
 from reasan.deploy.history import SensorHistory
+from reasan.deploy.model_check import check_family, check_ray_count
 from reasan.deploy.policy import OnnxPolicy
 from reasan.errors import ReasanError
 from reasan.interface import (
@@ -247,9 +248,7 @@ class Pipeline:
     @staticmethod
     def _load_policy(module: str, path: Path, num_threads: int) -> OnnxPolicy:
         policy = OnnxPolicy(path, batch=1, num_threads=num_threads)
-        if policy.family != module:
-            raise ReasanError(f"{str(path)!r} is a {policy.family!r} model; the pipeline's {module} slot needs a "
-                              f"{module!r} model")
+        check_family(policy.family, module, path, f"the pipeline's {module} slot")
         return policy
 
     def _check_loco(self) -> None:
@@ -283,8 +282,7 @@ class Pipeline:
         if set(policy.input_dims) != {"proprio_obs", "ray_obs"}:
             raise ReasanError(f"{module} model {path!r} takes inputs {list(policy.input_dims)}; "
                               f"expected proprio_obs and ray_obs")
-        if policy.input_dims["ray_obs"] != NUM_RAYS:
-            raise ReasanError(f"{module} model {path!r} takes {policy.input_dims['ray_obs']} rays; the pipeline has {NUM_RAYS}")
+        check_ray_count(policy.input_dims, module, self.paths[module], "the pipeline")
         if policy.num_actions != 3:
             raise ReasanError(f"{module} model {path!r} outputs {policy.num_actions} values; a velocity command has 3")
         layout = policy.metadata.get("proprio_layout") or [

@@ -95,9 +95,8 @@ class Collector:
         if not path.exists():
             raise ReasanError(f"shield model {str(path)!r} not found; train and export one (reasan-export RUN --out "
                               f"models/shield) or pass --shield {PASSTHROUGH}")
-        policy = load_frozen(loco_policy_path(path), "shield", num_envs)  # policy.pt of a folder: batched torch
-        policy.check_obs_dim(12 + 180, "the shield task (proprio 12 + rays 180)")
-        return policy
+        # policy.pt of a folder: batched torch
+        return load_frozen(loco_policy_path(path), "shield", num_envs, slot="the estimator's data collection")
 
     def _obstacles(self):
         return obstacles_within(self.env.layout, self.env.body.base_pos_w[:, :2])

@@ -156,8 +156,7 @@ class ScenarioWorlds:
         from reasan.policies.frozen import load_frozen
         from reasan.tasks.bodies import loco_policy_path
 
-        policy = load_frozen(loco_policy_path(path), "nav", n)
-        policy.check_obs_dim(11 + NUM_RAYS, "the nav policy in the scenarios (proprio 11 + rays 180)")
+        policy = load_frozen(loco_policy_path(path), "nav", n, slot="the scenarios' nav slot")
         if hasattr(policy, "check_finite"):
             policy.check_finite = False
         return policy

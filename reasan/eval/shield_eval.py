@@ -28,11 +28,13 @@ from typing import Callable
 
 import torch
 
+from reasan.deploy.model_check import check_model
 from reasan.deploy.policy import Policy
-from reasan.policies.runners import load_policy
 from reasan.errors import ReasanError
 from reasan.eval import metrics
+from reasan.policies.frozen import load_frozen
 from reasan.scene.motion import MotionCfg
+from reasan.tasks.bodies import loco_policy_path
 from reasan.tasks.shield import PROPRIO_DIM, ShieldEnv, ShieldEnvCfg
 from reasan.interface import NUM_RAYS
 
@@ -96,17 +98,15 @@ def load_shield(path: Path | None, batch: int) -> Policy:
         raise ReasanError(f"{where} {str(path)!r}{'' if path == DEFAULT_SHIELD else ' not found'}; pass --shield PATH "
                           f"or train one (reasan-train shield, then shield-stage2 --resume) and export it with "
                           f"reasan-export RUN --out models/shield")
-    policy = load_policy(path, batch=batch)
-    if policy.family != "shield":
-        raise ReasanError(f"{str(path)!r} is a {policy.family!r} policy; the shield benchmark needs a shield policy")
-    policy.check_obs_dim(PROPRIO_DIM + NUM_RAYS, "the shield task (proprio 12 + rays 180)")
-    return policy
+    return load_frozen(path, "shield", batch, slot="the shield benchmark")
 
 
 def check_loco(loco_model: str | Path) -> None:
+    """Raise unless the loco model exists and fits this version's interface (reasan.deploy.model_check)."""
     if not Path(loco_model).exists():
         raise ReasanError(f"no loco model at {str(loco_model)!r}; the shield benchmark walks the robot with it "
                           f"(train one with reasan-train loco and export it with reasan-export RUN --out models/loco)")
+    check_model(loco_policy_path(Path(loco_model)), "loco", "the shield benchmark's loco")
 
 
 # -- scenario env configs ------------------------------------------------------------------------------

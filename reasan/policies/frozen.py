@@ -11,11 +11,10 @@ from pathlib import Path
 
 import torch
 
+from reasan.deploy.model_check import check_model
 from reasan.deploy.policy import Policy
-from reasan.policies.runners import load_policy
-from reasan.errors import ReasanError
 from reasan.interface import LOCO_COMMAND_LIMITS
-
+from reasan.policies.runners import load_policy
 
 
 def clamp_loco_command(command: torch.Tensor) -> torch.Tensor:
@@ -24,9 +23,9 @@ def clamp_loco_command(command: torch.Tensor) -> torch.Tensor:
     return torch.maximum(torch.minimum(command, limit), -limit)
 
 
-def load_frozen(path: Path, family: str, num_envs: int, device: str | torch.device = "cpu") -> Policy:
-    """The lower module at ``path`` for ``num_envs`` worlds; raises if it is of another task family."""
-    policy = load_policy(path, batch=num_envs, device=device)
-    if policy.family != family:
-        raise ReasanError(f"{str(path)!r} is a {policy.family!r} policy; a {family!r} policy is needed here")
-    return policy
+def load_frozen(path: Path, family: str, num_envs: int, device: str | torch.device = "cpu",
+                slot: str | None = None) -> Policy:
+    """The lower module at ``path`` for ``num_envs`` worlds, first checked to be a ``family`` model that fits this
+    version's interface (reasan.deploy.model_check; ``slot`` names where it is plugged in, for the error)."""
+    file = check_model(path, family, slot or f"a frozen {family} module")
+    return load_policy(file, batch=num_envs, device=device)

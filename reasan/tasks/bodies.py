@@ -16,7 +16,6 @@ import torch
 
 from reasan.errors import ReasanError
 from reasan.geometry import yaw_from_quat
-from reasan.interface import LOCO_OBS_DIM, LOCO_OBS_LAYOUT
 from reasan.paths import resolve_model_path
 from reasan.robots.go2 import go2
 from reasan.scene.layouts import ObstacleLayout
@@ -115,22 +114,6 @@ def loco_policy_path(loco_model: Path) -> Path:
     return loco_model
 
 
-def check_loco_layout(loco_model: Path) -> None:
-    """Raise if the loco model's exported metadata names another joint order or observation layout than ours."""
-    from reasan.artifacts import onnx_metadata
-
-    onnx_path = Path(loco_model) / "policy.onnx" if Path(loco_model).is_dir() else Path(loco_model)
-    if onnx_path.suffix != ".onnx" or not onnx_path.is_file():
-        return  # a checkpoint: its family and observation size are checked when it loads
-    meta = onnx_metadata(onnx_path)
-    ours = {"joint_names": list(go2.JOINT_NAMES),
-            "obs_layout": [{"name": name, "size": size, "scale": scale} for name, size, scale in LOCO_OBS_LAYOUT]}
-    for key in ours:
-        if key in meta and meta[key] != ours[key]:
-            raise ReasanError(f"loco model {str(onnx_path)!r} has {key} {meta[key]} but this task needs {ours[key]}; "
-                              f"retrain or re-export the loco policy for this robot")
-
-
 class PhysicsBody(Body):
     """The frozen loco policy (one LSTM state per world) walking the MuJoCo Go2 among mocap obstacles.
 
@@ -142,10 +125,10 @@ class PhysicsBody(Body):
         from reasan.policies.frozen import clamp_loco_command, load_frozen
         from reasan.scene.obstacles import ObstaclePool, go2_model_with_obstacles
         from reasan.sim import make_sim
-        from reasan.tasks.loco import LocoEnv, LocoEnvCfg, go2_pd_joints
+        from reasan.tasks.loco import LocoEnv, go2_pd_joints
+        from reasan.tasks.loco_cfg import LocoEnvCfg
 
         loco_model = resolve_model_path(loco_model)
-        check_loco_layout(loco_model)
         model = go2_model_with_obstacles(num_obstacle_slots, mesh_scene)  # mesh_scene: reasan.scene.mesh_scene
         self.sim = make_sim(model, num_worlds, go2_pd_joints(model), backend=backend, device=sim_device,
                             num_threads=num_threads)
@@ -153,8 +136,8 @@ class PhysicsBody(Body):
         cfg.domain_rand.enabled = domain_rand
         cfg.domain_rand.push_vel_m_s = 0.0  # pushes would be collisions the shield cannot avoid
         self.loco = LocoEnv(cfg, self.sim)
-        self.policy = load_frozen(loco_policy_path(loco_model), "loco", num_worlds, device=self.sim.device)
-        self.policy.check_obs_dim(LOCO_OBS_DIM, "the loco task inside the shield")
+        self.policy = load_frozen(loco_policy_path(loco_model), "loco", num_worlds, device=self.sim.device,
+                                  slot="the physics fidelity's frozen loco")
         self._clamp = clamp_loco_command
         self.pool = ObstaclePool(self.sim)
         names = self.sim.contact_body_names

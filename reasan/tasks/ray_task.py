@@ -8,8 +8,11 @@ from pathlib import Path
 
 import torch
 
+from reasan.artifacts import resolve_model_file
+from reasan.deploy.model_check import check_model
+from reasan.errors import ReasanError
 from reasan.paths import resolve_model_path
-from reasan.tasks.bodies import Body, KinematicBody, PhysicsBody
+from reasan.tasks.bodies import Body, KinematicBody, PhysicsBody, loco_policy_path
 
 FIDELITIES = ("kinematic", "physics")
 
@@ -43,6 +46,19 @@ class RayTaskCfg:
 
 def response_path(cfg: RayTaskCfg) -> Path:
     return resolve_model_path(cfg.response_model or Path(cfg.loco_model) / "response.json")
+
+
+def check_loco_model(cfg: RayTaskCfg, slot: str) -> None:
+    """Raise unless cfg.loco_model is a loco model of this version's interface (reasan.deploy.model_check); before
+    any work: always in physics fidelity; in kinematic fidelity, which runs only its response model, where the path
+    holds a policy (the trained module records it as its lower module)."""
+    path = resolve_model_path(cfg.loco_model)
+    if cfg.fidelity != "physics":
+        try:
+            resolve_model_file(path, "policy")
+        except ReasanError:
+            return
+    check_model(loco_policy_path(path), "loco", slot)
 
 
 def make_body(cfg: RayTaskCfg, num_obstacle_slots: int) -> Body:

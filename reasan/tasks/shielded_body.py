@@ -9,12 +9,12 @@ from pathlib import Path
 
 import torch
 
+from reasan.deploy.model_check import check_model
 from reasan.errors import ReasanError
+from reasan.interface import NUM_RAYS
 from reasan.paths import resolve_model_path
 from reasan.policies.frozen import load_frozen
-from reasan.interface import NUM_RAYS
 from reasan.tasks.bodies import Body, Contacts, loco_policy_path
-from reasan.tasks.shield import PROPRIO_DIM as SHIELD_PROPRIO_DIM
 
 
 def missing_shield_check(shield_model) -> Path:
@@ -26,6 +26,9 @@ def missing_shield_check(shield_model) -> Path:
     return path
 
 
+def check_shield_model(shield_model, slot: str) -> None:
+    """Raise unless the shield model exists and fits this version's interface (reasan.deploy.model_check)."""
+    check_model(loco_policy_path(missing_shield_check(shield_model)), "shield", slot)
 
 
 class ShieldLineageWarning(UserWarning):
@@ -105,8 +108,8 @@ class ShieldedBody(Body):
         self.sim = inner.sim
         dev = inner.sim.device
         path = missing_shield_check(shield_model)
-        self.shield = load_frozen(loco_policy_path(path), "shield", num_worlds, device=dev)
-        self.shield.check_obs_dim(SHIELD_PROPRIO_DIM + NUM_RAYS, "the shield inside the nav task")
+        self.shield = load_frozen(loco_policy_path(path), "shield", num_worlds, device=dev,
+                                  slot="the frozen shield under the nav policy")
         if hasattr(self.shield, "check_finite"):
             self.shield.check_finite = False  # rays and proprio are finite by construction; skip the sync
         if loco_model is not None:

@@ -15,6 +15,7 @@ from rsl_rl.runners import OnPolicyRunner
 from torch.utils.tensorboard import SummaryWriter
 
 from reasan import config
+from reasan.deploy.model_check import interface_record
 from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg
 from reasan.tasks.registry import TaskSpec
@@ -55,6 +56,7 @@ def checkpoint_infos(task: TaskSpec, env_cfg, agent_cfg: AgentCfg, env) -> dict:
         "agent_cfg": config.to_dict(agent_cfg),
         "obs_dims": {k: int(v.shape[-1]) for k, v in obs.items()},
         "num_actions": int(env.num_actions),
+        **interface_record(task.family),  # joint order, observation and ray layouts, for reasan.deploy.model_check
     }
 
 

@@ -161,5 +161,5 @@ def test_play_shield_errors(tmp_path, capsys, monkeypatch, cli_error):
 
 
 def test_load_shield_rejects_other_families(tmp_path):
-    with pytest.raises(ReasanError, match="needs a shield policy"):
+    with pytest.raises(ReasanError, match="is a 'loco' model; the shield benchmark needs a 'shield' model"):
         load_shield(LOCO / "policy.onnx", batch=1)

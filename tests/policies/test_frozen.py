@@ -28,5 +28,5 @@ def test_frozen_loco_resets_only_the_worlds_that_reset(checkpoint_path):
 
 
 def test_frozen_wrong_family(checkpoint_path):
-    with pytest.raises(ReasanError, match="'loco' policy; a 'shield' policy is needed"):
-        load_frozen(checkpoint_path, "shield", num_envs=1)
+    with pytest.raises(ReasanError, match="is a 'loco' model; the nav task's frozen shield needs a 'shield' model"):
+        load_frozen(checkpoint_path, "shield", num_envs=1, slot="the nav task's frozen shield")

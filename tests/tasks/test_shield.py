@@ -10,7 +10,6 @@ import torch
 from reasan.errors import ReasanError
 from reasan.paths import MODELS_DIR
 from reasan.policies.agent import RayAgentCfg
-from reasan.tasks.bodies import check_loco_layout
 from reasan.tasks.registry import get_task
 from reasan.tasks.shield import ShieldEnv, ShieldEnvCfg
 from reasan.train.runner import Trainer
@@ -99,5 +98,5 @@ def test_bad_config_and_mismatched_loco(tmp_path):
             meta["joint_names"] = list(reversed(meta["joint_names"]))
             prop.value = json.dumps(meta)
     onnx.save(model, str(tmp_path / "policy.onnx"))
-    with pytest.raises(ReasanError, match="joint_names"):
-        check_loco_layout(tmp_path)
+    with pytest.raises(ReasanError, match="has joint_names entry 0 'RR_calf_joint'"):  # before the sim is built
+        ShieldEnv(cfg("physics", loco_model=str(tmp_path)))
