@@ -27,7 +27,7 @@ from reasan.errors import ReasanError
 from reasan.interface import NUM_RAYS
 from reasan.raycast.fan import MISS_DISTANCE_M, FanHits, fan_angles_rad
 from reasan.raycast.lidar import LIDAR_MISS_M
-from reasan.raycast.primitives import ray_box
+from reasan.raycast.primitives import ray_box, reported_distance
 from reasan.scene.layouts import ObstacleLayout
 from reasan.scene.triangles import TriangleSoup, layout_box_soup, static_box_mask
 
@@ -94,13 +94,8 @@ if wp is not None:
             return
         slot = source[q.face]
         t = _refine(q.t, slot, w, start, along, center, half, box_yaw, height)
-        if use_reference != 0:
-            hx = ox + t * dx - reference[w, 0]
-            hy = oy + t * dy - reference[w, 1]
-            hz = oz - reference[w, 2]
-            dist_out[w, o, r] = wp.sqrt(hx * hx + hy * hy + hz * hz)
-        else:
-            dist_out[w, o, r] = t
+        ref = wp.vec3(reference[w, 0], reference[w, 1], reference[w, 2])
+        dist_out[w, o, r] = reported_distance(wp.vec3(ox, oy, oz), dx, dy, t, ref, use_reference)  # unshifted
         id_out[w, o, r] = slot
 
     @wp.kernel

@@ -18,7 +18,7 @@ import torch
 from reasan.devices import import_warp, warp_device
 from reasan.interface import NUM_RAYS
 from reasan.errors import ReasanError
-from reasan.raycast.primitives import ray_box, ray_cylinder
+from reasan.raycast.primitives import ray_box, ray_cylinder, reported_distance
 
 wp = import_warp()
 
@@ -87,13 +87,8 @@ if wp is not None:
             vel_out[w, o, r, 0] = 0.0
             vel_out[w, o, r, 1] = 0.0
             return
-        if use_reference != 0:
-            hx = ox + best * dx - reference[w, 0]
-            hy = oy + best * dy - reference[w, 1]
-            hz = oz - reference[w, 2]
-            dist_out[w, o, r] = wp.sqrt(hx * hx + hy * hy + hz * hz)
-        else:
-            dist_out[w, o, r] = best
+        ref = wp.vec3(reference[w, 0], reference[w, 1], reference[w, 2])
+        dist_out[w, o, r] = reported_distance(start, dx, dy, best, ref, use_reference)
         id_out[w, o, r] = best_id
         vel_out[w, o, r, 0] = vel[w, best_id, 0]
         vel_out[w, o, r, 1] = vel[w, best_id, 1]

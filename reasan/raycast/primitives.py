@@ -33,6 +33,17 @@ if wp is not None:
         return t_far
 
     @wp.func
+    def reported_distance(start: wp.vec3, dx: float, dy: float, t: float, reference: wp.vec3,
+                          use_reference: int) -> float:
+        # a horizontal ray's hit at parameter t: t itself, or its distance from the reference point (base origin)
+        if use_reference == 0:
+            return t
+        hx = start[0] + t * dx - reference[0]
+        hy = start[1] + t * dy - reference[1]
+        hz = start[2] - reference[2]
+        return wp.sqrt(hx * hx + hy * hy + hz * hz)
+
+    @wp.func
     def ray_box(o: wp.vec3, d: wp.vec3, cx: float, cy: float, hx: float, hy: float, yaw: float, h: float) -> float:
         c = wp.cos(yaw)
         s = wp.sin(yaw)
