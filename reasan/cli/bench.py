@@ -1,5 +1,6 @@
-"""reasan-bench sim|shield|raycast|pipeline: env-steps/s of the loco task (physics only, + policy inference, + PPO
-training) and of the shield task in both fidelities; ray-casting ms per call; deployed-pipeline latency per 50 Hz tick and module on one CPU core."""
+"""reasan-bench sim|shield|raycast|pipeline|estimator: env-steps/s of the loco task (physics only, + policy inference,
++ PPO training) and of the shield task in both fidelities; ray-casting ms per call; deployed-pipeline latency per
+50 Hz tick and module on one CPU core; exported estimators' validation loss, ray error and latency side by side."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from reasan.cli import user_errors
 from reasan.cli.outputs import add_version, check_output, check_positive, write_json
 from reasan.errors import ReasanError
 
-TARGETS = ("sim", "shield", "raycast", "pipeline")
+TARGETS = ("sim", "shield", "raycast", "pipeline", "estimator")
 
 
 @user_errors
@@ -35,8 +36,15 @@ def main(argv=None) -> None:
                    "(missing ones are replaced by random-weight models)")
     p.add_argument("--ticks", type=int, default=500, help="pipeline: timed ticks per chain")
     p.add_argument("--warmup", type=int, default=50, help="pipeline: untimed ticks first")
-    p.add_argument("--cpu", type=int, default=None, help="pipeline: core to pin to (default: the last allowed one)")
-    p.add_argument("--out", type=Path, default=None, help="pipeline: also write the figures to this JSON file")
+    p.add_argument("--cpu", type=int, default=None, help="pipeline, estimator: core to pin to (default: the last "
+                   "allowed one)")
+    p.add_argument("--out", type=Path, default=None, help="pipeline, estimator: also write the figures to this JSON file")
+    p.add_argument("--models", type=Path, nargs="+", default=None, help="estimator: exported estimator folders or "
+                   ".onnx files to compare (the first is the reference; default models/estimator)")
+    p.add_argument("--data", type=Path, default=None, help="estimator: a collection (its val/ split is used) or a shard "
+                   "folder, from reasan-train estimator --collect")
+    p.add_argument("--frames", type=int, default=None, help="estimator: evaluate this many evenly spaced frames "
+                   "(default all)")
     add_version(p)
     args = p.parse_args(argv)
     if args.target not in TARGETS:
@@ -46,6 +54,18 @@ def main(argv=None) -> None:
     for flag, counts in (("--num-envs", args.num_envs), ("--num-worlds", args.num_worlds or [])):
         if any(n < 1 for n in counts):
             raise ReasanError(f"{flag} counts must be at least 1, got {counts}")
+    if args.target == "estimator":
+        from reasan.eval.estimator_bench import bench_estimator, print_estimator
+
+        if args.data is None:
+            raise ReasanError("reasan-bench estimator needs --data: a collection from reasan-train estimator --collect")
+        check_positive(frames=args.frames)
+        r = bench_estimator(args.models or [Path("models/estimator")], args.data, args.frames, args.cpu)
+        print_estimator(r)
+        if args.out is not None:
+            write_json(args.out, r)
+            print(f"wrote {args.out}")
+        return
     if args.target == "pipeline":  # numpy and onnxruntime only: this also runs on the robot
         from reasan.cli.bench_pipeline import bench_pipeline, print_pipeline
 

@@ -119,7 +119,8 @@ class RayEstimator(nn.Module):
     tokens, U-Net head. forward(grid, imu) -> rays, shapes as in the module docstring."""
 
     def __init__(self, d_model: int = 128, heads: int = 4, layers: int = 3, ff_dim: int = 512, dropout: float = 0.1,
-                 unet_width: int = 64):
+                 unet_width: int = 64, attention_dropout: float | None = None):
+        """``attention_dropout`` (default: ``dropout``) drops attention weights in training only."""
         super().__init__()
         self.frames = FrameEncoder(dropout)
         self.temporal = nn.Parameter(torch.randn(HISTORY_FRAMES, 2 * FRAME_CHANNELS) * 0.02)
@@ -129,6 +130,9 @@ class RayEstimator(nn.Module):
                                            norm_first=False)
         # no nested-tensor fast path: every token is always present and ONNX export needs the plain ops
         self.transformer = nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
+        if attention_dropout is not None:
+            for encoder_layer in self.transformer.layers:
+                encoder_layer.self_attn.dropout = attention_dropout
         self.head = UNet1d(d_model, dropout, unet_width)
 
     def forward(self, grid: torch.Tensor, imu: torch.Tensor) -> torch.Tensor:
@@ -193,10 +197,12 @@ class ConvGRUEstimator(nn.Module):
 
 ESTIMATORS: dict[str, Callable[[], nn.Module]] = {
     "main": RayEstimator, "gru": GRUEstimator, "convgru": ConvGRUEstimator, "agg": RayEstimator,
-    "fast": functools.partial(RayEstimator, d_model=64, layers=2, ff_dim=128, unet_width=32),
+    "fast": functools.partial(RayEstimator, d_model=64, layers=2, ff_dim=128, unet_width=32, attention_dropout=0.0),
 }
 """Variant name -> network. ``agg`` shares the main network and differs only in its training loss; ``fast`` is
-the main network narrowed for one CPU core of the robot (about a quarter of the multiply-adds)."""
+the main network narrowed for one CPU core of the robot (about a quarter of the multiply-adds). ``fast`` also
+trains without attention-weight dropout: drawing that (B, heads, 180, 180) mask was 38 % of a CPU training
+step, and without it attention runs as one fused kernel; inference is unchanged."""
 
 
 def build_estimator(variant: str) -> nn.Module:

@@ -1,4 +1,5 @@
-"""ONNX export of the main estimator: names, static shapes, metadata, torch/ONNX Runtime parity, refusal."""
+"""ONNX export of the main and fast estimators: names, static shapes, metadata, torch/ONNX Runtime parity,
+refusal."""
 
 import json
 
@@ -15,22 +16,22 @@ from reasan.estimator.trainer import CHECKPOINT_FORMAT
 from reasan.train.checkpoint import save_atomic
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    """A main-variant checkpoint whose BatchNorm statistics are not the identity (two training-mode passes)."""
+@pytest.fixture(scope="module", params=["main", "fast"])
+def checkpoint(tmp_path_factory, request):
+    """A checkpoint whose BatchNorm statistics are not the identity (two training-mode passes)."""
     torch.manual_seed(0)
-    model = build_estimator("main")
+    model = build_estimator(request.param)
     with torch.no_grad():
         for _ in range(2):
             model(torch.rand(4, 15, 30, 180), torch.randn(4, 15, 6))
     path = tmp_path_factory.mktemp("ckpt") / "best.pt"
-    save_atomic({"format": CHECKPOINT_FORMAT, "variant": "main", "epoch": 7, "val_loss": 0.0123,
+    save_atomic({"format": CHECKPOINT_FORMAT, "variant": request.param, "epoch": 7, "val_loss": 0.0123,
                  "model": model.eval().state_dict()}, path)
-    return path, model
+    return path, model, request.param
 
 
 def test_export_writes_a_matching_onnx_model(checkpoint, tmp_path):
-    path, model = checkpoint
+    path, model, variant = checkpoint
     summary = export_estimator(path, tmp_path)
     assert {p.name for p in tmp_path.iterdir()} == {"estimator.onnx", "estimator.pt", "export.json"}
     assert summary["parity_max_abs_error"] <= 1e-4
@@ -40,11 +41,11 @@ def test_export_writes_a_matching_onnx_model(checkpoint, tmp_path):
     assert shapes == {"grid": [1, 15, 30, 180], "imu": [1, 15, 6], "rays": [1, 180]}
     assert proto.opset_import[0].version == 17
     meta = json.loads({p.key: p.value for p in proto.metadata_props}["reasan"])
-    assert meta["family"] == "estimator" and meta["variant"] == "main" and meta["history_frames"] == 15
+    assert json.loads((tmp_path / "export.json").read_text())["variant"] == variant
+    assert meta["family"] == "estimator" and meta["variant"] == variant and meta["history_frames"] == 15
     assert meta["grid_shape"] == [30, 180] and meta["grid_scale_m"] == 3.0
     assert meta["imu_layout"] == ["projected_gravity"] * 3 + ["ang_vel_rad_s"] * 3
     assert meta["epochs"] == 7 and meta["val_loss"] == pytest.approx(0.0123)
-    assert json.loads((tmp_path / "export.json").read_text())["variant"] == "main"
 
     rng = np.random.default_rng(5)
     grid = rng.uniform(0, 1, (1, 15, 30, 180)).astype(np.float32)
@@ -55,7 +56,7 @@ def test_export_writes_a_matching_onnx_model(checkpoint, tmp_path):
     assert np.abs(rays - expected).max() <= 1e-4
 
     weights = torch.load(tmp_path / "estimator.pt", weights_only=True)
-    assert weights["variant"] == "main" and "optimizer" not in weights
+    assert weights["variant"] == variant and "optimizer" not in weights
 
 
 def test_export_is_refused_when_parity_fails(checkpoint, tmp_path):
