@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import functools
+import itertools
 import math
 import time
 from pathlib import Path
@@ -49,6 +50,9 @@ class EstimatorTrainCfg:
     """DataLoader worker processes."""
     device: str | None = None
     """Torch device; None = cuda if available, else cpu."""
+    bn_recalibration_batches: int = 8
+    """Training batches over which BatchNorm statistics are recomputed after each epoch (0 = keep the running
+    averages); see recalibrate_batchnorm."""
 
 
 def _cosine(epoch: int, epochs: int) -> float:
@@ -93,6 +97,38 @@ def load_weights(model: nn.Module, ckpt: dict, variant: str) -> None:
         raise ReasanError(f"checkpoint {ckpt['path']!r} does not fit the {variant!r} estimator: {len(wrong)} tensors "
                           f"missing or of another shape (first {wrong[0]!r}); it is from another version")
     model.load_state_dict(theirs)
+
+
+@torch.no_grad()
+def recalibrate_batchnorm(model: nn.Module, batches, device: str) -> int:
+    """Replace every BatchNorm's running statistics by their plain average over ``batches`` (an iterable of
+    (grid, imu, ...) tuples), computed with the final weights and dropout off: the statistics that inference
+    sees. The running averages lag the weights by about 1/momentum steps, and some frame-encoder channels
+    vary by under 1e-2, so after an epoch at lr 3e-4 they gave the fast estimator a validation loss of 0.18
+    where recalibrated statistics give 0.018. Returns the number of batches used; the model is left in eval
+    mode."""
+    norms = [m for m in model.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
+    if not norms:
+        return 0
+    momenta = [m.momentum for m in norms]
+    saved = [(m.running_mean.clone(), m.running_var.clone(), m.num_batches_tracked.clone()) for m in norms]
+    model.eval()
+    for m in norms:
+        m.reset_running_stats()
+        m.momentum = None  # cumulative average
+        m.train()
+    used = 0
+    try:
+        for grid, imu, *_ in batches:
+            model(grid.to(device, non_blocking=True), imu.to(device, non_blocking=True))
+            used += 1
+    finally:
+        for m, momentum, old in zip(norms, momenta, saved):
+            m.momentum = momentum
+            if used == 0:  # no data: keep the running averages rather than the reset ones
+                m.running_mean.copy_(old[0]), m.running_var.copy_(old[1]), m.num_batches_tracked.copy_(old[2])
+        model.eval()
+    return used
 
 
 class EstimatorTrainer:
@@ -164,6 +200,13 @@ class EstimatorTrainer:
         self.scheduler.step()
         return float(total) / max(count, 1)
 
+    def recalibrate(self, epoch: int) -> int:
+        """recalibrate_batchnorm over ``cfg.bn_recalibration_batches`` random training batches (seeded by epoch)."""
+        if self.cfg.bn_recalibration_batches < 1:
+            return 0
+        loader = self._loader(self.train_data, True, 10_000 + epoch)
+        return recalibrate_batchnorm(self.model, itertools.islice(loader, self.cfg.bn_recalibration_batches), self.device)
+
     @torch.inference_mode()
     def evaluate(self) -> tuple[float, float]:
         """(conservative loss, mean absolute ray error in m) over the validation data, batch-size weighted."""
@@ -197,6 +240,7 @@ class EstimatorTrainer:
                 train_loss = self.train_epoch(epoch, progress_every_s=30.0 if verbose else None)
                 if not math.isfinite(train_loss):
                     raise ReasanError(f"training diverged at epoch {epoch + 1} (loss {train_loss}); lower the learning rate")
+                self.recalibrate(epoch)
                 val_loss, mae_m = self.evaluate()
                 seconds = time.time() - t0
                 self.epoch, self.train_seconds = epoch + 1, self.train_seconds + seconds

@@ -9,7 +9,8 @@ from reasan.errors import ReasanError
 from reasan.cli.estimator import train_main
 from reasan.estimator.dataset import ShardDataset, ShardWriter
 from reasan.estimator.loss import huber_loss
-from reasan.estimator.trainer import EstimatorTrainCfg, EstimatorTrainer
+from reasan.estimator.model import build_estimator
+from reasan.estimator.trainer import EstimatorTrainCfg, EstimatorTrainer, recalibrate_batchnorm
 from reasan.train.checkpoint import save_atomic
 
 
@@ -85,3 +86,32 @@ def test_agg_trains_the_main_network_with_huber_and_validates_conservatively(dat
     assert trainer.loss_fn is huber_loss
     (record,) = trainer.train(verbose=False)
     assert np.isfinite(record["val_loss"]) and record["val_mae_m"] > 0
+
+
+def test_batchnorm_recalibration_gives_the_statistics_inference_sees():
+    """Garbage running statistics are replaced by those of the given data with dropout off: eval-mode output
+    then equals the output with batch statistics and no dropout on that same batch."""
+    torch.manual_seed(0)
+    model = build_estimator("fast")
+    grid, imu = torch.rand(8, 15, 30, 180), torch.randn(8, 15, 6)
+    norms = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+    for m in norms:
+        m.running_mean.fill_(5.0)
+        m.running_var.fill_(1e-3)
+    with torch.no_grad():
+        model.eval()
+        stale = model(grid, imu)
+        for m in norms:
+            m.train()
+        expected = model(grid, imu)  # batch statistics, dropout off
+    assert recalibrate_batchnorm(model, [(grid, imu)], "cpu") == 1
+    assert not model.training and all(m.momentum == 0.1 for m in norms)
+    with torch.no_grad():
+        got = model(grid, imu)
+        first_input = model.frames.lidar[1](model.frames.lidar[0](grid.reshape(-1, 30, 180)))
+    torch.testing.assert_close(model.frames.lidar[2].running_mean, first_input.mean(dim=(0, 2)))
+    # the rest of the gap is running_var's unbiased estimate over few positions in the deepest U-Net level
+    assert (got - expected).abs().max() < 0.05 and (stale - expected).abs().max() > 0.5
+    before = [m.running_mean.clone() for m in norms]
+    assert recalibrate_batchnorm(model, [], "cpu") == 0  # no data: statistics kept, not reset
+    assert all(torch.equal(b, m.running_mean) for b, m in zip(before, norms))
