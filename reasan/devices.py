@@ -3,21 +3,55 @@ indexed torch device and the warp device string that the kernels launch on; and 
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import importlib.util
+import os
+import sys
 
 import torch
 
 from reasan.errors import ReasanError
 
 
+def _cuda_driver_loadable() -> bool:
+    """Whether the CUDA driver library loads, by the names warp's loader tries on Linux."""
+    for name in ("libcuda.so", "libcuda.so.1"):
+        try:
+            ctypes.CDLL(name)
+            return True
+        except OSError:
+            continue
+    return False
+
+
+@contextlib.contextmanager
+def _native_stderr_silenced():
+    """File descriptor 2 goes to /dev/null inside (native code writes there, not to sys.stderr)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def import_warp():
     """The warp module, set to log warnings and errors only (no start-up banner, no line per loaded kernel
-    module), or None where warp is not installed. Call it before anything initialises warp."""
+    module), or None where warp is not installed. Call it before anything initialises warp. On Linux without
+    a CUDA driver it initialises warp at once, without the warning its native loader prints then: a CPU
+    machine is a supported place to run."""
     try:
         import warp as wp
     except ImportError:
         return None
     wp.config.log_level = wp.LOG_WARNING
+    if sys.platform.startswith("linux") and not _cuda_driver_loadable():
+        with _native_stderr_silenced():
+            wp.init()
     return wp
 
 

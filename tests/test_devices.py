@@ -35,3 +35,4 @@ def test_warp_starts_without_banner_or_module_lines():
     assert out.returncode == 0, out.stderr
     text = out.stdout + out.stderr
     assert "initialized" not in text and "Module reasan" not in text, text
+    assert "Warp CUDA warning" not in text, text  # no driver on a CPU machine is expected, not news

@@ -27,7 +27,11 @@ def staging_folder(out_dir: Path) -> Path:
     _finish_interrupted_swap(out_dir)
     for stale in out_dir.parent.glob(f".{out_dir.name}.new-*"):  # left by an export that was killed
         shutil.rmtree(stale, ignore_errors=True)
-    return Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.new-", dir=out_dir.parent))
+    staged = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.new-", dir=out_dir.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    staged.chmod(0o777 & ~umask)  # mkdtemp makes it owner-only; the published folder is an ordinary one
+    return staged
 
 
 def _previous(out_dir: Path) -> Path:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -26,6 +27,9 @@ def test_reexport_replaces_the_files_and_reports_the_stale_ones(checkpoint_path,
     assert "removed from" in printed and "card.json" in printed
     assert sorted(p.name for p in out.iterdir()) == ["export.json", "policy.onnx", "policy.pt"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")], "no staging folder may stay behind"
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o777 & ~umask  # an ordinary folder, not mkdtemp's owner-only one
 
 
 def test_a_model_of_another_task_needs_force(checkpoint_path, tmp_path):

@@ -26,3 +26,24 @@ def test_shipped_onnx_matches_weights_and_has_card(model_dir):
     card = json.loads((model_dir / "card.json").read_text())
     assert CARD_KEYS <= set(card)
     assert card["iterations"] == weights["iter"] + 1
+
+
+ESTIMATORS = sorted(p for p in MODELS.glob("*") if (p / "estimator.onnx").is_file())
+ESTIMATOR_CARD_KEYS = {"module", "variant", "date", "epochs", "trained_on", "training_minutes", "gpu_minutes",
+                       "val_conservative_loss", "evaluation"}
+
+
+@pytest.mark.skipif(not ESTIMATORS, reason="no shipped estimators yet")
+@pytest.mark.parametrize("model_dir", ESTIMATORS, ids=lambda p: p.name)
+def test_shipped_estimator_onnx_matches_weights_and_has_card(model_dir):
+    import torch
+
+    from reasan.estimator.export import PARITY_TOLERANCE as ESTIMATOR_TOLERANCE, onnx_parity
+    from reasan.estimator.model import build_estimator
+
+    weights = torch.load(model_dir / "estimator.pt", map_location="cpu", weights_only=True)
+    model = build_estimator(weights["variant"])
+    model.load_state_dict(weights["model"])
+    assert onnx_parity(model, model_dir / "estimator.onnx") <= ESTIMATOR_TOLERANCE
+    card = json.loads((model_dir / "card.json").read_text())
+    assert ESTIMATOR_CARD_KEYS <= set(card) and card["variant"] == weights["variant"]
