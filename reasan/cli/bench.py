@@ -55,7 +55,7 @@ def main(argv=None) -> None:
         if any(n < 1 for n in counts):
             raise ReasanError(f"{flag} counts must be at least 1, got {counts}")
     if args.target == "estimator":
-        from reasan.eval.estimator_bench import bench_estimator, print_estimator
+        from reasan.cli.bench_estimator import bench_estimator, print_estimator
 
         if args.data is None:
             raise ReasanError("reasan-bench estimator needs --data: a collection from reasan-train estimator --collect")

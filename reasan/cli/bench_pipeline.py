@@ -90,6 +90,29 @@ def _pipeline_models(models_dir: Path, tmp: Path) -> tuple[dict[str, Path], dict
     return paths, sources
 
 
+class PinnedCore:
+    """``with PinnedCore(cpu) as pin:`` runs the block on core ``cpu`` (default: the last allowed one) and
+    restores the affinity after; the core is checked on construction (one-line error), before any work.
+    ``pin.label`` names the core for a benchmark's header. Where the OS has no affinity call, nothing is pinned."""
+
+    def __init__(self, cpu: int | None):
+        self.allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        self.core = cpu if cpu is not None else (self.allowed[-1] if self.allowed else None)
+        if self.core is not None and self.allowed and self.core not in self.allowed:
+            raise ReasanError(f"--cpu {self.core} is not available to this process; allowed cores: {self.allowed}")
+        self.label = (f"core {self.core} of {len(self.allowed) or os.cpu_count()} "
+                      f"({platform.processor() or platform.machine()})")
+
+    def __enter__(self) -> "PinnedCore":
+        if self.core is not None and self.allowed:
+            os.sched_setaffinity(0, {self.core})
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.allowed:
+            os.sched_setaffinity(0, set(self.allowed))
+
+
 def bench_pipeline(models_dir: Path, ticks: int, warmup: int, cpu: int | None) -> dict:
     """ms per 50 Hz tick of each module and of four chains, ONNX Runtime with one thread, pinned to one core."""
     import numpy as np
@@ -97,10 +120,7 @@ def bench_pipeline(models_dir: Path, ticks: int, warmup: int, cpu: int | None) -
 
     from reasan.deploy.pipeline import Pipeline, Sensors
 
-    allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-    core = cpu if cpu is not None else (allowed[-1] if allowed else None)
-    if core is not None and allowed and core not in allowed:
-        raise ReasanError(f"--cpu {core} is not available to this process; allowed cores: {allowed}")
+    pin = PinnedCore(cpu)
     rng = np.random.default_rng(0)
     sensors = [Sensors(gyro=rng.normal(0, 0.5, 3), gravity=np.array([0.0, 0.0, -1.0]) + rng.normal(0, 0.05, 3),
                        joint_pos=rng.normal(0, 0.3, 12), joint_vel=rng.normal(0, 2, 12), rays=rng.uniform(0, 1, 180),
@@ -115,9 +135,7 @@ def bench_pipeline(models_dir: Path, ticks: int, warmup: int, cpu: int | None) -
             "estimator+nav+shield+loco": dict(loco=paths["loco"], shield=paths["shield"], nav=paths["nav"],
                                               estimator=paths["estimator"]),
         }
-        if core is not None:
-            os.sched_setaffinity(0, {core})
-        try:
+        with pin:
             results, module_ms = {}, {}
             for name, kwargs in chains.items():
                 pipe = Pipeline(num_threads=1, **kwargs)
@@ -132,13 +150,9 @@ def bench_pipeline(models_dir: Path, ticks: int, warmup: int, cpu: int | None) -
                         per_module.setdefault(m, []).append(ms)
                 results[name] = total
                 module_ms = per_module  # the last chain runs every module
-        finally:
-            if allowed:
-                os.sched_setaffinity(0, set(allowed))
     stats = lambda xs: {"median_ms": float(np.median(xs)), "p99_ms": float(np.percentile(xs, 99))}  # noqa: E731
     return {
-        "cpu": f"core {core} of {len(allowed) or os.cpu_count()} ({platform.processor() or platform.machine()})",
-        "onnxruntime": ort.__version__, "intra_op_threads": 1, "ticks": ticks, "warmup": warmup,
+        "cpu": pin.label, "onnxruntime": ort.__version__, "intra_op_threads": 1, "ticks": ticks, "warmup": warmup,
         "modules": {m: {"model": sources[m], **stats(module_ms[m])} for m in ("estimator", "nav", "shield", "loco")},
         "chains": {name: stats(xs) for name, xs in results.items()},
     }

@@ -7,8 +7,6 @@ p99 ms per call, so that a narrower or quantised export is judged against the fl
 
 from __future__ import annotations
 
-import os
-import platform
 import time
 from pathlib import Path
 
@@ -17,6 +15,7 @@ import onnxruntime as ort
 import torch
 
 from reasan.artifacts import onnx_session, resolve_model_file, session_metadata
+from reasan.cli.bench_pipeline import PinnedCore
 from reasan.errors import ReasanError
 from reasan.estimator.dataset import ShardDataset
 from reasan.estimator.loss import conservative_loss
@@ -75,30 +74,24 @@ def evaluate_model(path: Path, session: ort.InferenceSession, data: ShardDataset
 def bench_estimator(models: list[Path], data: Path, limit: int | None = None, cpu: int | None = None) -> dict:
     """Every model in ``models`` (folders or .onnx files) on the same frames; the first is the reference.
     Pinned to core ``cpu`` (default: the last allowed one) while timing."""
-    paths = [resolve_model_file(m, "estimator", "onnx") for m in models]  # one-line errors before any work
+    pin = PinnedCore(cpu)  # one-line errors before any work
+    paths = [resolve_model_file(m, "estimator", "onnx") for m in models]
     sessions = [estimator_session(p) for p in paths]
     dataset = ShardDataset(shard_folder(data))
     frames = evaluation_frames(len(dataset), limit)
-    allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-    core = cpu if cpu is not None else (allowed[-1] if allowed else None)
-    if core is not None and allowed and core not in allowed:
-        raise ReasanError(f"--cpu {core} is not available to this process; allowed cores: {allowed}")
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
-    if core is not None:
-        os.sched_setaffinity(0, {core})
     try:
-        rows = [evaluate_model(p, s, dataset, frames) for p, s in zip(paths, sessions)]
+        with pin:
+            rows = [evaluate_model(p, s, dataset, frames) for p, s in zip(paths, sessions)]
     finally:
         torch.set_num_threads(threads)
-        if allowed:
-            os.sched_setaffinity(0, set(allowed))
     ref = rows[0]
     for row in rows:
         row["loss_vs_first"] = row["conservative_loss"] / ref["conservative_loss"]
         row["mae_vs_first"] = row["mae_m"] / ref["mae_m"]
     return {"data": str(shard_folder(data)), "frames": len(frames), "onnxruntime": ort.__version__,
-            "cpu": f"core {core} of {len(allowed) or os.cpu_count()} ({platform.processor() or platform.machine()})",
+            "cpu": pin.label,
             "models": rows}
 
 

@@ -13,7 +13,7 @@ from reasan.estimator.dataset import ShardDataset, ShardWriter
 from reasan.estimator.export import estimator_metadata, export_onnx
 from reasan.estimator.loss import conservative_loss
 from reasan.estimator.model import build_estimator
-from reasan.eval.estimator_bench import bench_estimator, evaluation_frames
+from reasan.cli.bench_estimator import bench_estimator, evaluation_frames
 
 
 @pytest.fixture(scope="module")
