@@ -16,6 +16,7 @@ import torch
 
 from reasan.artifacts import onnx_session, resolve_model_file, session_metadata
 from reasan.cli.bench_pipeline import PinnedCore
+from reasan.deploy.model_check import check_family
 from reasan.errors import ReasanError
 from reasan.estimator.dataset import ShardDataset
 from reasan.estimator.loss import conservative_loss
@@ -39,21 +40,19 @@ def evaluation_frames(num_frames: int, limit: int | None) -> np.ndarray:
     return np.linspace(0, num_frames - 1, limit).round().astype(np.int64)
 
 
-def estimator_session(path: Path) -> ort.InferenceSession:
-    """A one-thread session of an exported estimator; one-line error for any other model."""
+def estimator_session(path: Path) -> tuple[ort.InferenceSession, dict]:
+    """A one-thread session of an exported estimator and its metadata; one-line error for any other model."""
     options = ort.SessionOptions()
     options.intra_op_num_threads = options.inter_op_num_threads = 1
     session = onnx_session(path, options)
-    family = session_metadata(session).get("family")
-    if family != "estimator":
-        raise ReasanError(f"{str(path)!r} is not an estimator export (family {family!r}); "
-                          "pass a folder written by reasan-train estimator --export")
-    return session
-
-
-def evaluate_model(path: Path, session: ort.InferenceSession, data: ShardDataset, frames: np.ndarray) -> dict:
-    """Conservative loss and MAE (m) over ``frames`` of ``data``, and ms per call, for one ONNX estimator."""
     meta = session_metadata(session)
+    check_family(meta.get("family"), "estimator", path, "reasan-bench estimator")
+    return session, meta
+
+
+def evaluate_model(path: Path, session: ort.InferenceSession, meta: dict, data: ShardDataset,
+                   frames: np.ndarray) -> dict:
+    """Conservative loss and MAE (m) over ``frames`` of ``data``, and ms per call, for one ONNX estimator."""
     preds, targets, ms = [], [], []
     for i in frames:
         grid, imu, rays = (x.numpy()[None] for x in data[int(i)])
@@ -83,7 +82,7 @@ def bench_estimator(models: list[Path], data: Path, limit: int | None = None, cp
     torch.set_num_threads(1)
     try:
         with pin:
-            rows = [evaluate_model(p, s, dataset, frames) for p, s in zip(paths, sessions)]
+            rows = [evaluate_model(p, *opened, dataset, frames) for p, opened in zip(paths, sessions)]
     finally:
         torch.set_num_threads(threads)
     ref = rows[0]

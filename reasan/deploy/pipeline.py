@@ -16,7 +16,6 @@ Usable from any Python program (a ROS 2 node: docs/deploy.md)::
 
 from __future__ import annotations
 
-import json
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -25,13 +24,13 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
-from reasan.artifacts import onnx_session, sha256_file
+from reasan.artifacts import onnx_session, session_metadata, sha256_file
 from reasan.deploy.history import SensorHistory
 from reasan.deploy.model_check import check_family, check_ray_count
 from reasan.deploy.policy import OnnxPolicy
 from reasan.errors import ReasanError
 from reasan.interface import (
-    GRID_RANGE_M, GRID_SHAPE, HISTORY_FRAMES, IMU_DIM, LOCO_COMMAND_LIMITS, METADATA_KEY, NAV_PROPRIO_LAYOUT, NUM_RAYS,
+    GRID_RANGE_M, GRID_SHAPE, HISTORY_FRAMES, IMU_DIM, LOCO_COMMAND_LIMITS, NAV_PROPRIO_LAYOUT, NUM_RAYS,
     SHIELD_PROPRIO_LAYOUT,
 )
 
@@ -153,12 +152,8 @@ class _Estimator:
         options.inter_op_num_threads = 1
         self.path = path
         self.session = onnx_session(path, options)
-        meta = self.session.get_modelmeta().custom_metadata_map
-        self.metadata = json.loads(meta[METADATA_KEY]) if METADATA_KEY in meta else {}
-        family = self.metadata.get("family")
-        if family != "estimator":
-            raise ReasanError(f"{str(path)!r} is {'a ' + repr(family) if family else 'not a reasan'} model; the pipeline's "
-                              f"estimator slot needs a model with metadata family 'estimator'")
+        self.metadata = session_metadata(self.session)
+        check_family(self.metadata.get("family"), "estimator", path, "the pipeline's estimator slot")
         inputs = {i.name: i.shape for i in self.session.get_inputs()}
         outputs = {o.name: o.shape for o in self.session.get_outputs()}
         want_in = {"grid": [1, HISTORY_FRAMES, *GRID_SHAPE], "imu": [1, HISTORY_FRAMES, IMU_DIM]}

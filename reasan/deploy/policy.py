@@ -7,15 +7,14 @@ wraps it for torch tensors (reasan.policies.runners).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
 
-from reasan.artifacts import onnx_session
+from reasan.artifacts import onnx_session, session_metadata
 from reasan.errors import ReasanError
-from reasan.interface import METADATA_KEY, STATE_INPUTS
+from reasan.interface import STATE_INPUTS
 
 
 class Policy:
@@ -75,10 +74,9 @@ class OnnxPolicy(Policy):
         options.inter_op_num_threads = 1
         self.path = Path(path)
         self.session = onnx_session(path, options)
-        meta = self.session.get_modelmeta().custom_metadata_map
-        if METADATA_KEY not in meta:
+        self.metadata = session_metadata(self.session)
+        if not self.metadata:
             raise ReasanError(f"{str(path)!r} has no reasan metadata; export it with reasan-export")
-        self.metadata = json.loads(meta[METADATA_KEY])
         self.family = self.metadata["family"]
         self.batch = batch
         inputs = {i.name: i.shape for i in self.session.get_inputs()}

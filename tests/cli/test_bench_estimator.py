@@ -70,7 +70,7 @@ def test_cli_writes_json_and_rejects_bad_input_in_one_line(setup, tmp_path, caps
     with pytest.raises(SystemExit):
         bench_main(["estimator", "--models", str(root / "fast")])
     assert "needs --data" in capsys.readouterr().err
-    with pytest.raises(ReasanError, match="not an estimator export"):
+    with pytest.raises(ReasanError, match="is a 'loco' model; reasan-bench estimator needs a 'estimator' model"):
         (root / "policy").mkdir()
         export_onnx(build_estimator("fast"), root / "policy" / "estimator.onnx", {"family": "loco"})
         bench_estimator([root / "policy"], root / "data")
