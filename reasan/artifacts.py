@@ -43,6 +43,8 @@ def onnx_metadata(path: str | Path) -> dict:
 FORMS = ("onnx", "torch", "any")
 KIND_FILES = {"policy": ("policy.onnx", "policy.pt"), "estimator": ("estimator.onnx", "estimator.pt")}
 """Exported folder contents per kind: (ONNX file, torch weights)."""
+ESTIMATOR_STEP_FILE = "estimator_step.onnx"
+"""The estimator's one-tick graph, exported beside estimator.onnx (reasan.interface.ESTIMATOR_STEP_INPUTS)."""
 _CKPT = re.compile(r"model_(\d+)\.pt")
 RUN_CHECKPOINTS = {"estimator": ("best.pt", "last.pt")}
 """Checkpoints of a training run folder per kind (policies: the highest model_<it>.pt)."""

@@ -74,3 +74,11 @@ GRID_RANGE_M = 3.0
 """Grid cells and the estimator's rays are clipped to this range and divided by it (empty cells = 1)."""
 IMU_DIM = 6
 IMU_LAYOUT = ("projected_gravity",) * 3 + ("ang_vel_rad_s",) * 3
+ESTIMATOR_INPUTS = ("grid", "imu")
+ESTIMATOR_OUTPUTS = ("rays",)
+"""The full-history graph: grid (1, 15, 30, 180) / GRID_RANGE_M and imu (1, 15, 6), oldest first -> rays (1, 180)."""
+ESTIMATOR_STEP_INPUTS = ("grid", "imu", "frames_in", "first")
+ESTIMATOR_STEP_OUTPUTS = ("rays", "frames_out")
+"""The one-tick graph: this tick's grid (1, 30, 180) / GRID_RANGE_M and imu (1, 6), the previous tick's
+frames_out (the last 14 frames' encodings; shape as the graph's input), first = 1.0 on an episode's first
+tick (frames_in ignored, the history padded as in training) -> rays (1, 180), frames_out."""

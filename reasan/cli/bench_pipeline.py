@@ -54,23 +54,25 @@ def random_policy_onnx(family: str, path: Path, env_cfg: dict | None = None, see
     return path
 
 
-def random_estimator_onnx(path: Path, variant: str = "main") -> Path:
-    """reasan.estimator's network (random weights) exported as estimator.onnx with its metadata."""
+def random_estimator_onnx(path: Path, variant: str = "fast", step: bool = True) -> Path:
+    """reasan.estimator's network (random weights) exported with its metadata: the one-tick graph (the one the
+    pipeline runs, estimator_step.onnx) or, with ``step=False``, the full-history graph."""
     import torch
 
-    from reasan.estimator.export import estimator_metadata, export_onnx
+    from reasan.estimator.export import estimator_metadata, export_onnx, export_step_onnx
     from reasan.estimator.model import build_estimator
 
     torch.manual_seed(0)
     path.parent.mkdir(parents=True, exist_ok=True)
     metadata = {**estimator_metadata(variant, 0, None), "random_weights": True}
-    export_onnx(build_estimator(variant), path, metadata)
+    (export_step_onnx if step else export_onnx)(build_estimator(variant), path, metadata)
     return path
 
 
 def _pipeline_models(models_dir: Path, tmp: Path) -> tuple[dict[str, Path], dict[str, str]]:
     """Each module's ONNX: the one in models_dir where it exists, else a random-weight one in tmp."""
-    from reasan.deploy.pipeline import ESTIMATOR_FILE, POLICY_FILE
+    from reasan.artifacts import ESTIMATOR_STEP_FILE
+    from reasan.deploy.pipeline import POLICY_FILE, estimator_onnx
 
     paths, sources = {}, {}
     for module in ("loco", "shield", "nav"):
@@ -81,11 +83,11 @@ def _pipeline_models(models_dir: Path, tmp: Path) -> tuple[dict[str, Path], dict
         lower = {f"{m}_model": str(paths[m].parent) for m in ("loco", "shield") if m in paths and m != module}
         paths[module] = random_policy_onnx(module, tmp / module / POLICY_FILE, lower)
         sources[module] = "random weights (temp)"
-    shipped = models_dir / "estimator" / ESTIMATOR_FILE
+    shipped = estimator_onnx(models_dir / "estimator")
     if shipped.is_file():
         paths["estimator"], sources["estimator"] = shipped, str(shipped)
     else:
-        paths["estimator"] = random_estimator_onnx(tmp / "estimator" / ESTIMATOR_FILE)
+        paths["estimator"] = random_estimator_onnx(tmp / "estimator" / ESTIMATOR_STEP_FILE)
         sources["estimator"] = "random weights (temp)"
     return paths, sources
 

@@ -24,14 +24,14 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
-from reasan.artifacts import onnx_session, session_metadata, sha256_file
+from reasan.artifacts import ESTIMATOR_STEP_FILE, KIND_FILES, onnx_session, session_metadata, sha256_file
 from reasan.deploy.history import SensorHistory
 from reasan.deploy.model_check import check_family, check_ray_count
 from reasan.deploy.policy import OnnxPolicy
 from reasan.errors import ReasanError
 from reasan.interface import (
-    GRID_RANGE_M, GRID_SHAPE, HISTORY_FRAMES, IMU_DIM, LOCO_COMMAND_LIMITS, NAV_PROPRIO_LAYOUT, NUM_RAYS,
-    SHIELD_PROPRIO_LAYOUT,
+    ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, GRID_RANGE_M, GRID_SHAPE, HISTORY_FRAMES, IMU_DIM,
+    LOCO_COMMAND_LIMITS, NAV_PROPRIO_LAYOUT, NUM_RAYS, SHIELD_PROPRIO_LAYOUT,
 )
 
 MODULES = ("estimator", "nav", "shield", "loco")
@@ -39,8 +39,8 @@ MODULES = ("estimator", "nav", "shield", "loco")
 CHAINS = (("loco",), ("shield", "loco"), ("nav", "shield", "loco"))
 """The policy chains a pipeline can run (the estimator may precede the last two)."""
 RAY_SOURCES = ("gt", "estimator")
-ESTIMATOR_FILE = "estimator.onnx"
-POLICY_FILE = "policy.onnx"
+ESTIMATOR_FILE = KIND_FILES["estimator"][0]
+POLICY_FILE = KIND_FILES["policy"][0]
 
 
 _DEFAULT_PROPRIO = {"shield": SHIELD_PROPRIO_LAYOUT, "nav": NAV_PROPRIO_LAYOUT}
@@ -117,9 +117,15 @@ def _vector(value, shape: tuple[int, ...], name: str) -> np.ndarray:
             x = x.reshape(shape)
         else:
             raise ReasanError(f"Sensors.{name} has shape {x.shape}; expected {shape}")
-    if not np.isfinite(x).all():
+    if not all_finite(x):
         raise ReasanError(f"Sensors.{name} contains NaN or inf; check that sensor")
     return x
+
+
+def all_finite(x: np.ndarray) -> bool:
+    """Whether every element is finite, in one reduction: a float64 sum of float32 values cannot overflow, and any
+    NaN or inf (or +inf and -inf together) leaves it non-finite."""
+    return bool(np.isfinite(x.sum(dtype=np.float64)))
 
 
 def _layout_plan(layout: list[dict], module: str, action_size: int) -> list[tuple[str, np.ndarray]]:
@@ -137,14 +143,33 @@ def _layout_plan(layout: list[dict], module: str, action_size: int) -> list[tupl
     return plan
 
 
-def _build(plan: list[tuple[str, np.ndarray]], sources: dict[str, np.ndarray]) -> np.ndarray:
-    return np.concatenate([sources[name] * scale for name, scale in plan])[None]
+class _ObsBuilder:
+    """A model's observation from named sources: the terms concatenated in layout order, times one flat scale
+    vector (one concatenate and one multiply per tick)."""
+
+    def __init__(self, plan: list[tuple[str, np.ndarray]]):
+        self.names = [name for name, _ in plan]
+        self.scale = np.concatenate([scale for _, scale in plan])[None]
+
+    def __call__(self, sources: dict[str, np.ndarray]) -> np.ndarray:
+        """(1, obs_dim) float32."""
+        return np.concatenate([sources[name] for name in self.names])[None] * self.scale
+
+
+def estimator_onnx(folder: Path) -> Path:
+    """The estimator graph the pipeline runs from an exported folder: the one-tick graph where the folder has
+    one (it encodes one frame per tick), else the full-history graph (exports before the one-tick graph)."""
+    folder = Path(folder)
+    step = folder / ESTIMATOR_STEP_FILE
+    return step if step.is_file() else folder / ESTIMATOR_FILE
 
 
 class _Estimator:
-    """ONNX estimator: grid (1, 15, 30, 180) normalised /3 and imu (1, 15, 6) = (gravity, gyro rad/s),
-    oldest first -> rays (1, 180). History after reset as in its training data: grids zero-padded, IMU
-    padded with the first frame."""
+    """ONNX estimator, either graph of reasan.interface: the full-history one (grid (1, 15, 30, 180) normalised
+    /3 and imu (1, 15, 6) = (gravity, gyro rad/s), oldest first, from a SensorHistory) or the one-tick one
+    (this tick's grid and imu, plus the frame encodings it returned last tick). Either gives the rays
+    (1, 180) of the same history: after reset, grids zero-padded and the IMU padded with the first frame,
+    as in its training data."""
 
     def __init__(self, path: Path, num_threads: int):
         options = ort.SessionOptions()
@@ -156,30 +181,50 @@ class _Estimator:
         check_family(self.metadata.get("family"), "estimator", path, "the pipeline's estimator slot")
         inputs = {i.name: i.shape for i in self.session.get_inputs()}
         outputs = {o.name: o.shape for o in self.session.get_outputs()}
-        want_in = {"grid": [1, HISTORY_FRAMES, *GRID_SHAPE], "imu": [1, HISTORY_FRAMES, IMU_DIM]}
-        for name, shape in want_in.items():
-            got = inputs.get(name)
-            if got is None or len(got) != len(shape) or any(isinstance(d, int) and d != n for d, n in zip(got, shape)):
-                raise ReasanError(f"estimator {str(path)!r}: input {name!r} is {got}; expected {shape} "
-                                  f"(inputs: {list(inputs)})")
-        rays = outputs.get("rays")
-        if rays is None or rays[-1] != NUM_RAYS:
-            raise ReasanError(f"estimator {str(path)!r}: output 'rays' is {rays}; expected [1, {NUM_RAYS}] "
-                              f"(outputs: {list(outputs)})")
+        self.streaming = set(inputs) == set(ESTIMATOR_STEP_INPUTS)
+        frames = [] if self.streaming else [HISTORY_FRAMES]
+        want_in = {"grid": [1, *frames, *GRID_SHAPE], "imu": [1, *frames, IMU_DIM]}
+        want_out = {"rays": [1, NUM_RAYS]}
+        if self.streaming:
+            state = inputs[ESTIMATOR_STEP_INPUTS[2]]
+            if len(state) < 3 or not all(isinstance(d, int) for d in state):
+                raise ReasanError(f"estimator {str(path)!r}: state input {ESTIMATOR_STEP_INPUTS[2]!r} is {state}; it "
+                                  f"needs a static shape [1, {HISTORY_FRAMES - 1}, ...]; re-export it")
+            want_in.update({ESTIMATOR_STEP_INPUTS[2]: [1, HISTORY_FRAMES - 1, *state[2:]], ESTIMATOR_STEP_INPUTS[3]: [1]})
+            want_out[ESTIMATOR_STEP_OUTPUTS[1]] = list(state)
+        for kind, got_all, want_all in (("input", inputs, want_in), ("output", outputs, want_out)):
+            for name, shape in want_all.items():
+                got = got_all.get(name)
+                if got is None or len(got) != len(shape) or any(isinstance(d, int) and d != n for d, n in zip(got, shape)):
+                    raise ReasanError(f"estimator {str(path)!r}: {kind} {name!r} is {got}; expected {shape} "
+                                      f"({kind}s: {list(got_all)}); re-export it with reasan-train estimator --export")
         if self.metadata.get("history_order", "oldest_first") != "oldest_first":
             raise ReasanError(f"estimator {str(path)!r} expects its history {self.metadata['history_order']}; "
                               f"the pipeline feeds it oldest first")
         self.grid_scale_m = float(self.metadata.get("grid_scale_m", GRID_RANGE_M))
-        self.history = SensorHistory(1, self.grid_scale_m)
+        if self.streaming:
+            self.state = np.zeros(inputs[ESTIMATOR_STEP_INPUTS[2]], np.float32)
+            self._first = np.ones(1, np.float32)
+        else:
+            self.history = SensorHistory(1, self.grid_scale_m)
 
     def reset(self) -> None:
-        self.history.reset()
+        if self.streaming:
+            self._first[:] = 1.0
+        else:
+            self.history.reset()
 
     def __call__(self, grid_m: np.ndarray, gravity: np.ndarray, gyro: np.ndarray) -> np.ndarray:
-        self.history.push(grid_m[None], np.concatenate([gravity, gyro])[None])
-        (rays,) = self.session.run(["rays"], {"grid": self.history.grid, "imu": self.history.imu})
+        imu = np.concatenate([gravity, gyro])[None]
+        if self.streaming:
+            feeds = dict(zip(ESTIMATOR_STEP_INPUTS, (grid_m[None] / self.grid_scale_m, imu, self.state, self._first)))
+            rays, self.state = self.session.run(list(ESTIMATOR_STEP_OUTPUTS), feeds)
+            self._first[:] = 0.0
+        else:
+            self.history.push(grid_m[None], imu)
+            (rays,) = self.session.run(["rays"], {"grid": self.history.grid, "imu": self.history.imu})
         rays = rays.reshape(-1)
-        if not np.isfinite(rays).all():
+        if not all_finite(rays):
             raise ReasanError("the estimator produced non-finite rays; check the LiDAR grid and the model")
         return rays
 
@@ -220,7 +265,7 @@ class Pipeline:
     def from_models_dir(cls, models_dir: Path, modules=("nav", "shield", "loco"), rays: str = "gt",
                         num_threads: int = 1) -> "Pipeline":
         """models/<module>/policy.onnx for each of ``modules`` (a chain of CHAINS, any order);
-        ``rays="estimator"`` adds models/estimator/estimator.onnx."""
+        ``rays="estimator"`` adds models/estimator/ (its one-tick graph: estimator_onnx)."""
         models_dir = Path(models_dir)
         chosen = tuple(m for m in MODULES if m in set(modules))
         unknown = sorted(set(modules) - set(MODULES))
@@ -237,7 +282,7 @@ class Pipeline:
             raise ReasanError("rays='estimator' needs a shield: the loco policy does not see rays")
         paths = {m: models_dir / m / POLICY_FILE for m in chosen}
         if rays == "estimator":
-            paths["estimator"] = models_dir / "estimator" / ESTIMATOR_FILE
+            paths["estimator"] = estimator_onnx(models_dir / "estimator")
         return cls(num_threads=num_threads, **paths)
 
     @staticmethod
@@ -258,7 +303,8 @@ class Pipeline:
         size = sum(len(s) for _, s in self._loco_plan)
         if size != loco.input_dims["obs"]:
             raise ReasanError(f"loco model's obs_layout sums to {size} but its graph takes {loco.input_dims['obs']}")
-        layout = {name: scale for name, scale in self._loco_plan}
+        layout = dict(self._loco_plan)
+        self._loco_obs = _ObsBuilder(self._loco_plan)
         command_scale = np.concatenate([layout["command_lin_vel_xy"], layout["command_ang_vel_z"]])
         if not np.allclose(command_scale, meta.get("command_scale", command_scale)):
             raise ReasanError(f"loco model's obs_layout command scales {command_scale.tolist()} disagree with its "
@@ -289,7 +335,7 @@ class Pipeline:
                               f"{policy.input_dims['proprio_obs']}")
         if module == "shield" and "goal_pos_xy_yaw_frame" in dict(plan):
             raise ReasanError(f"{path!r} observes a goal: it is a nav model exported as 'shield'")
-        setattr(self, f"_{module}_plan", plan)
+        setattr(self, f"_{module}_obs", _ObsBuilder(plan))
 
     def _check_lineage(self) -> None:
         """Warn when an upper module records other lower-module weights than those loaded."""
@@ -357,21 +403,21 @@ class Pipeline:
             goal = _vector(sensors.goal, (2,), "goal")
             sources = {"base_ang_vel_b": gyro, "projected_gravity": gravity, "goal_pos_xy_yaw_frame": goal,
                        "last_action": self._prev["nav"]}
-            command = self._run("nav", timings, _build(self._nav_plan, sources), rays[None])
+            command = self._run("nav", timings, self._nav_obs(sources), rays[None])
             out["nav_command"] = command
         else:
             command = _vector(sensors.command, (3,), "command")
         if "shield" in self.policies:
             sources = {"base_ang_vel_b": gyro, "projected_gravity": gravity, "input_velocity_command": command,
                        "last_action": self._prev["shield"]}
-            command = self._run("shield", timings, _build(self._shield_plan, sources), rays[None])
+            command = self._run("shield", timings, self._shield_obs(sources), rays[None])
             out["shield_command"] = command
         loco_command = np.clip(command, -self._limits, self._limits)
         prev = self._prev["loco"]
         sources = {"base_ang_vel_b": gyro, "projected_gravity": gravity, "command_lin_vel_xy": loco_command[:2],
                    "command_ang_vel_z": loco_command[2:], "joint_pos_minus_default": q - self._q0_f32,
                    "joint_vel": qd, "last_action": prev}
-        action = self._run("loco", timings, _build(self._loco_plan, sources))
+        action = self._run("loco", timings, self._loco_obs(sources))
         smoothed = self._alpha * action.astype(np.float64) + (1.0 - self._alpha) * prev.astype(np.float64)
         targets = self._q0 + self._action_scales * smoothed
         return PipelineOutput(joint_targets=targets, loco_action=action, loco_command=loco_command, rays=rays,
@@ -379,9 +425,9 @@ class Pipeline:
 
     def _run(self, module: str, timings: dict, *inputs: np.ndarray) -> np.ndarray:
         start = time.perf_counter()
-        action = self.policies[module].act(*inputs)[0]
+        action = self.policies[module].act(*inputs, check=False)[0]  # built from checked sensors, sizes checked at load
         timings[module] = (time.perf_counter() - start) * 1e3
-        if not np.isfinite(action).all():
+        if not all_finite(action):
             raise ReasanError(f"the {module} policy produced non-finite outputs; check its model file")
         self._prev[module] = action
         return action

@@ -14,7 +14,7 @@ import onnxruntime as ort
 
 from reasan.artifacts import onnx_session, session_metadata
 from reasan.errors import ReasanError
-from reasan.interface import STATE_INPUTS
+from reasan.interface import STATE_INPUTS, STATE_OUTPUTS
 
 
 class Policy:
@@ -88,6 +88,10 @@ class OnnxPolicy(Policy):
             raise ReasanError(f"{str(path)!r}: metadata says {self.metadata['obs_dim']} observations but the graph "
                               f"takes {self.obs_dim}; re-export it")
         self.num_actions = int(self.metadata.get("num_actions", self.session.get_outputs()[0].shape[-1]))
+        outputs = [o.name for o in self.session.get_outputs()]
+        if len(outputs) != 3 or not set(STATE_OUTPUTS) <= set(outputs):
+            raise ReasanError(f"{str(path)!r} has outputs {outputs}; a recurrent policy returns actions, h_out and c_out")
+        self._outputs = [next(o for o in outputs if o not in STATE_OUTPUTS), *STATE_OUTPUTS]
         layers, _, hidden = inputs["h_in"]  # (num_layers, batch, hidden)
         self.h = np.zeros((layers, batch, hidden), np.float32)
         self.c = np.zeros_like(self.h)
@@ -102,10 +106,13 @@ class OnnxPolicy(Policy):
             self.h[:, rows] = 0.0
             self.c[:, rows] = 0.0
 
-    def act(self, *inputs: np.ndarray) -> np.ndarray:
-        """float32 arrays (B, size), one per input -> actions (B, num_actions)."""
-        inputs = tuple(np.asarray(x, np.float32) for x in inputs)
-        self.check_inputs(inputs)
+    def act(self, *inputs: np.ndarray, check: bool = True) -> np.ndarray:
+        """float32 arrays (B, size), one per input -> actions (B, num_actions). ``check=False`` skips the
+        conversion and the shape and finiteness checks, for callers that built the inputs from checked data."""
+        if check:
+            inputs = tuple(np.asarray(x, np.float32) for x in inputs)
+            self.check_inputs(inputs)
         feeds = dict(zip(self.input_dims, inputs))
-        actions, self.h, self.c = self.session.run(None, {**feeds, "h_in": self.h, "c_in": self.c})
+        feeds[STATE_INPUTS[0]], feeds[STATE_INPUTS[1]] = self.h, self.c
+        actions, self.h, self.c = self.session.run(self._outputs, feeds)
         return actions

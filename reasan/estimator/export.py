@@ -1,5 +1,11 @@
-"""Export a trained estimator to ONNX (grid [1,15,30,180], imu [1,15,6] -> rays [1,180]), parity-checked
-against torch, with a JSON metadata entry under key "reasan" that tells a deployment how to feed it."""
+"""Export a trained estimator to ONNX, parity-checked against torch, with a JSON metadata entry under key
+"reasan" that tells a deployment how to feed it. Two graphs of the same weights:
+
+* ``estimator.onnx``, the whole history: grid [1,15,30,180], imu [1,15,6] -> rays [1,180];
+* ``estimator_step.onnx``, one tick with the frame encodings kept as a state (reasan.estimator.streaming):
+  grid [1,30,180], imu [1,6], frames_in [1,14,32,180], first [1] -> rays [1,180], frames_out [1,14,32,180].
+  The deployed pipeline runs this one; it re-encodes one frame per tick instead of 15.
+"""
 
 from __future__ import annotations
 
@@ -14,19 +20,24 @@ import onnxruntime as ort
 import torch
 import torch.nn as nn
 
-from reasan.artifacts import METADATA_KEY
+from reasan.artifacts import ESTIMATOR_STEP_FILE, KIND_FILES, METADATA_KEY
 from reasan.deploy.model_folder import check_replaceable, publish, staging_folder
 from reasan.errors import ReasanError
+from reasan.deploy.history import SensorHistory
+from reasan.estimator import streaming
 from reasan.estimator.model import build_estimator
-from reasan.interface import GRID_ELEVATION_BINS, GRID_RANGE_M, HISTORY_FRAMES, IMU_DIM, NUM_RAYS
 from reasan.estimator.trainer import BEST, load_estimator_checkpoint, load_weights
+from reasan.interface import (
+    ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS, ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, GRID_ELEVATION_BINS, GRID_RANGE_M,
+    HISTORY_FRAMES, IMU_DIM, IMU_LAYOUT, NUM_RAYS,
+)
 
 OPSET = 17
 PARITY_TOLERANCE = 1e-4
 """Max abs difference (normalised ray units) allowed between torch and ONNX Runtime."""
-INPUT_NAMES = ("grid", "imu")
-OUTPUT_NAMES = ("rays",)
-IMU_LAYOUT = ["projected_gravity"] * 3 + ["ang_vel_rad_s"] * 3
+FULL_FILE, STEP_FILE = KIND_FILES["estimator"][0], ESTIMATOR_STEP_FILE
+PARITY_TICKS = 20
+"""Ticks of the step graph checked against the full network (more than a history, from an episode start)."""
 
 
 def estimator_metadata(variant: str, epochs: int, val_loss: float) -> dict:
@@ -41,23 +52,43 @@ def estimator_metadata(variant: str, epochs: int, val_loss: float) -> dict:
     }
 
 
+def step_metadata(metadata: dict) -> dict:
+    """The full graph's metadata plus what a runtime needs to carry the step graph's state."""
+    return {**metadata, "graph": "step", "state_input": ESTIMATOR_STEP_INPUTS[2], "state_output": ESTIMATOR_STEP_OUTPUTS[1],
+            "state_shape": [1, *streaming.STATE_SHAPE], "first_input": ESTIMATOR_STEP_INPUTS[3],
+            "first_semantics": "1.0 on an episode's first tick: frames_in is ignored and the history padded"}
+
+
 def _dummy_inputs(rng: np.random.Generator) -> dict[str, np.ndarray]:
     return {"grid": rng.uniform(0.0, 1.0, (1, HISTORY_FRAMES, GRID_ELEVATION_BINS, NUM_RAYS)).astype(np.float32),
             "imu": rng.standard_normal((1, HISTORY_FRAMES, IMU_DIM)).astype(np.float32)}
 
 
-def export_onnx(model: nn.Module, path: Path, metadata: dict) -> None:
-    """Write ``model`` (eval mode, CPU) as ONNX with static batch-1 shapes and the metadata entry."""
-    model = model.eval().cpu()
-    inputs = tuple(torch.from_numpy(v) for v in _dummy_inputs(np.random.default_rng(0)).values())
+def _write_onnx(module: nn.Module, inputs: tuple[torch.Tensor, ...], path: Path, input_names, output_names,
+                metadata: dict) -> None:
     with warnings.catch_warnings():  # the TorchScript exporter warns about its deprecation and shape checks
         warnings.simplefilter("ignore")
-        torch.onnx.export(model, inputs, str(path), input_names=list(INPUT_NAMES), output_names=list(OUTPUT_NAMES),
+        torch.onnx.export(module, inputs, str(path), input_names=list(input_names), output_names=list(output_names),
                           opset_version=OPSET, dynamo=False)
     proto = onnx.load(str(path))
     entry = proto.metadata_props.add()
     entry.key, entry.value = METADATA_KEY, json.dumps(metadata)
     onnx.save(proto, str(path))
+
+
+def export_onnx(model: nn.Module, path: Path, metadata: dict) -> None:
+    """Write ``model`` (eval mode, CPU) as the full-history ONNX graph, static batch-1 shapes, with the metadata entry."""
+    model = model.eval().cpu()
+    inputs = tuple(torch.from_numpy(v) for v in _dummy_inputs(np.random.default_rng(0)).values())
+    _write_onnx(model, inputs, path, ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS, metadata)
+
+
+def export_step_onnx(model: nn.Module, path: Path, metadata: dict) -> None:
+    """Write ``model`` (eval mode, CPU) as the one-tick streaming graph (reasan.estimator.streaming)."""
+    step = streaming.StreamingEstimator(model.eval().cpu())
+    inputs = (torch.rand(1, GRID_ELEVATION_BINS, NUM_RAYS), torch.randn(1, IMU_DIM),
+              torch.rand(1, *streaming.STATE_SHAPE), torch.zeros(1))
+    _write_onnx(step, inputs, path, ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, step_metadata(metadata))
 
 
 def onnx_parity(model: nn.Module, onnx_path: Path, trials: int = 4, seed: int = 0) -> float:
@@ -70,16 +101,39 @@ def onnx_parity(model: nn.Module, onnx_path: Path, trials: int = 4, seed: int = 
         for _ in range(trials):
             feeds = _dummy_inputs(rng)
             expected = model(*(torch.from_numpy(v) for v in feeds.values())).numpy()
-            (got,) = session.run(list(OUTPUT_NAMES), feeds)
+            (got,) = session.run(list(ESTIMATOR_OUTPUTS), feeds)
+            worst = max(worst, float(np.abs(expected - got).max()))
+    return worst
+
+
+def step_parity(model: nn.Module, step_path: Path, ticks: int = PARITY_TICKS, seed: int = 0) -> float:
+    """Max abs difference between the step graph on ONNX Runtime, fed tick by tick from an episode start
+    with its own state, and torch's full network on the same 15-frame histories (reasan.deploy.history)."""
+    session = ort.InferenceSession(str(step_path), providers=["CPUExecutionProvider"])
+    model = model.eval().cpu()
+    rng = np.random.default_rng(seed)
+    history = SensorHistory(1)
+    state = np.zeros((1, *streaming.STATE_SHAPE), np.float32)
+    worst = 0.0
+    with torch.inference_mode():
+        for tick in range(ticks):
+            grid_m = rng.uniform(0.0, GRID_RANGE_M, (1, GRID_ELEVATION_BINS, NUM_RAYS)).astype(np.float32)
+            imu = rng.standard_normal((1, IMU_DIM)).astype(np.float32)
+            history.push(grid_m, imu)
+            expected = model(torch.from_numpy(history.grid), torch.from_numpy(history.imu)).numpy()
+            got, state = session.run(list(ESTIMATOR_STEP_OUTPUTS), {
+                "grid": grid_m / history.grid_scale_m, "imu": imu, "frames_in": state,
+                "first": np.full(1, float(tick == 0), np.float32)})
             worst = max(worst, float(np.abs(expected - got).max()))
     return worst
 
 
 def export_estimator(checkpoint: Path, out_dir: Path, tolerance: float = PARITY_TOLERANCE, force: bool = False) -> dict:
     """Export a run's ``best.pt`` (or the given checkpoint file) to ``out_dir``: estimator.onnx,
-    estimator.pt (weights, variant and metadata; no optimizer state) and export.json, staged beside
-    ``out_dir`` and swapped in whole (reasan.deploy.model_folder). Nothing changes if ONNX Runtime and
-    torch differ by more than ``tolerance``. Returns the summary with ``replaced`` and ``dropped`` files."""
+    estimator_step.onnx, estimator.pt (weights, variant and metadata; no optimizer state) and export.json,
+    staged beside ``out_dir`` and swapped in whole (reasan.deploy.model_folder). Nothing changes if either
+    graph on ONNX Runtime differs from torch by more than ``tolerance``. Returns the summary with
+    ``replaced`` and ``dropped`` files."""
     checkpoint = Path(checkpoint)
     ckpt = load_estimator_checkpoint(checkpoint / BEST if checkpoint.is_dir() else checkpoint)
     model = build_estimator(ckpt["variant"])
@@ -89,13 +143,16 @@ def export_estimator(checkpoint: Path, out_dir: Path, tolerance: float = PARITY_
     check_replaceable(out_dir, "estimator", "estimator", force)
     staged = staging_folder(out_dir)
     try:
-        export_onnx(model, staged / "estimator.onnx", metadata)
-        error = onnx_parity(model, staged / "estimator.onnx")
-        if error > tolerance:
-            raise ReasanError(f"ONNX and torch differ by {error:.2e} > {tolerance:g} on random inputs; export rejected, "
-                              f"{str(out_dir)!r} left as it was")
+        export_onnx(model, staged / FULL_FILE, metadata)
+        export_step_onnx(model, staged / STEP_FILE, metadata)
+        errors = {FULL_FILE: onnx_parity(model, staged / FULL_FILE), STEP_FILE: step_parity(model, staged / STEP_FILE)}
+        for name, error in errors.items():
+            if error > tolerance:
+                raise ReasanError(f"{name} on ONNX Runtime and torch differ by {error:.2e} > {tolerance:g} on random "
+                                  f"inputs; export rejected, {str(out_dir)!r} left as it was")
         torch.save({"variant": ckpt["variant"], "model": model.state_dict(), "metadata": metadata}, staged / "estimator.pt")
-        return publish(staged, out_dir, {"checkpoint": ckpt["path"], "parity_max_abs_error": error, "opset": OPSET,
+        return publish(staged, out_dir, {"checkpoint": ckpt["path"], "parity_max_abs_error": max(errors.values()),
+                                         "step_parity_max_abs_error": errors[STEP_FILE], "opset": OPSET,
                                          "task": "estimator", **metadata})
     finally:
         shutil.rmtree(staged, ignore_errors=True)

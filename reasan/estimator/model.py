@@ -91,41 +91,49 @@ class Up(nn.Module):
 
 
 class UNet1d(nn.Module):
-    """(B, in, 180) -> (B, 180): three max-pool levels (180, 90, 45, 22) of width, 2, 4 and 4 x ``width``
-    channels, skips, 1x1 output conv."""
+    """(B, in, L) -> (B, L): three max-pool levels (L, L/2, L/4, L/8) of width, 2, 4 and 4 x ``width``
+    channels, skips, 1x1 output conv (``out_ch`` values per position)."""
 
-    def __init__(self, in_ch: int = 128, dropout: float = 0.1, width: int = 64):
+    def __init__(self, in_ch: int = 128, dropout: float = 0.1, width: int = 64, out_ch: int = 1):
         super().__init__()
         w = width
         self.inc = DoubleConv(in_ch, w, dropout=dropout)
         self.down = nn.ModuleList([DoubleConv(w, 2 * w, dropout=dropout), DoubleConv(2 * w, 4 * w, dropout=dropout),
                                    DoubleConv(4 * w, 4 * w, dropout=dropout)])
         self.up = nn.ModuleList([Up(8 * w, 2 * w, dropout), Up(4 * w, w, dropout), Up(2 * w, w, dropout)])
-        self.out = nn.Conv1d(w, 1, 1)
+        self.out = nn.Conv1d(w, out_ch, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, in, L) -> (B, out_ch, L) (out_ch 1: (B, L))."""
         skips = [self.inc(x)]
         for down in self.down:
             skips.append(down(F.max_pool1d(skips[-1], 2)))
         x = skips.pop()
         for up in self.up:
             x = up(x, skips.pop())
-        return self.out(x).squeeze(1)
+        x = self.out(x)
+        return x.squeeze(1) if x.shape[1] == 1 else x
 
 
 class RayEstimator(nn.Module):
     """The paper's estimator (~2.14 M parameters): frame features + learnable temporal encoding, one
-    token per azimuth (15 x 32 -> 128) + learnable spatial encoding, Transformer encoder over the 180
-    tokens, U-Net head. forward(grid, imu) -> rays, shapes as in the module docstring."""
+    token per azimuth patch (15 x 32 x ``azimuth_patch`` -> ``d_model``) + learnable spatial encoding,
+    Transformer encoder over the 180 / ``azimuth_patch`` tokens, U-Net head giving ``azimuth_patch`` rays
+    per token. forward(grid, imu) -> rays, shapes as in the module docstring. The paper's network has one
+    token per 2-degree azimuth bin (``azimuth_patch=1``)."""
 
     def __init__(self, d_model: int = 128, heads: int = 4, layers: int = 3, ff_dim: int = 512, dropout: float = 0.1,
-                 unet_width: int = 64, attention_dropout: float | None = None):
+                 unet_width: int = 64, attention_dropout: float | None = None, azimuth_patch: int = 1):
         """``attention_dropout`` (default: ``dropout``) drops attention weights in training only."""
         super().__init__()
+        if NUM_RAYS % azimuth_patch:
+            raise ReasanError(f"azimuth_patch={azimuth_patch} does not divide the {NUM_RAYS} rays")
+        self.patch = azimuth_patch
+        self.tokens = NUM_RAYS // azimuth_patch
         self.frames = FrameEncoder(dropout)
         self.temporal = nn.Parameter(torch.randn(HISTORY_FRAMES, 2 * FRAME_CHANNELS) * 0.02)
-        self.token = nn.Linear(HISTORY_FRAMES * 2 * FRAME_CHANNELS, d_model)
-        self.spatial = nn.Parameter(torch.randn(NUM_RAYS, d_model) * 0.02)
+        self.token = nn.Linear(HISTORY_FRAMES * 2 * FRAME_CHANNELS * azimuth_patch, d_model)
+        self.spatial = nn.Parameter(torch.randn(self.tokens, d_model) * 0.02)
         layer = nn.TransformerEncoderLayer(d_model, heads, ff_dim, dropout, activation="relu", batch_first=True,
                                            norm_first=False)
         # no nested-tensor fast path: every token is always present and ONNX export needs the plain ops
@@ -133,14 +141,20 @@ class RayEstimator(nn.Module):
         if attention_dropout is not None:
             for encoder_layer in self.transformer.layers:
                 encoder_layer.self_attn.dropout = attention_dropout
-        self.head = UNet1d(d_model, dropout, unet_width)
+        self.head = UNet1d(d_model, dropout, unet_width, out_ch=azimuth_patch)
 
     def forward(self, grid: torch.Tensor, imu: torch.Tensor) -> torch.Tensor:
         check_inputs(grid, imu)
-        b = grid.shape[0]
-        x = self.frames(grid, imu) + self.temporal[None, :, :, None]  # (B, 15, 32, 180)
-        tokens = self.token(x.permute(0, 3, 1, 2).reshape(b, NUM_RAYS, -1)) + self.spatial  # (B, 180, 128)
-        return self.head(self.transformer(tokens).transpose(1, 2))
+        return self.from_frames(self.frames(grid, imu))
+
+    def from_frames(self, frames: torch.Tensor) -> torch.Tensor:
+        """(B, 15, 32, 180) FrameEncoder features, oldest first -> rays (B, 180)."""
+        b = frames.shape[0]
+        x = frames + self.temporal[None, :, :, None]
+        # token j holds azimuth bins j*patch .. j*patch + patch - 1 of every frame
+        tokens = self.token(x.permute(0, 3, 1, 2).reshape(b, self.tokens, -1)) + self.spatial  # (B, tokens, d)
+        rays = self.head(self.transformer(tokens).transpose(1, 2))  # (B, tokens) or (B, patch, tokens)
+        return rays if self.patch == 1 else rays.transpose(1, 2).reshape(b, NUM_RAYS)
 
 
 class GRUEstimator(nn.Module):
@@ -156,7 +170,11 @@ class GRUEstimator(nn.Module):
 
     def forward(self, grid: torch.Tensor, imu: torch.Tensor) -> torch.Tensor:
         check_inputs(grid, imu)
-        x = self.embed(self.frames(grid, imu).flatten(2))  # (B, 15, hidden)
+        return self.from_frames(self.frames(grid, imu))
+
+    def from_frames(self, frames: torch.Tensor) -> torch.Tensor:
+        """(B, 15, 32, 180) FrameEncoder features, oldest first -> rays (B, 180)."""
+        x = self.embed(frames.flatten(2))  # (B, 15, hidden)
         _, h = self.gru(x)
         return self.out(h[-1])
 
@@ -188,7 +206,10 @@ class ConvGRUEstimator(nn.Module):
 
     def forward(self, grid: torch.Tensor, imu: torch.Tensor) -> torch.Tensor:
         check_inputs(grid, imu)
-        x = self.frames(grid, imu)  # (B, 15, 32, 180)
+        return self.from_frames(self.frames(grid, imu))
+
+    def from_frames(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 15, 32, 180) FrameEncoder features, oldest first -> rays (B, 180)."""
         h = x.new_zeros(x.shape[0], self.hidden, NUM_RAYS)
         for t in range(HISTORY_FRAMES):
             h = self.cell(x[:, t], h)
@@ -197,16 +218,19 @@ class ConvGRUEstimator(nn.Module):
 
 ESTIMATORS: dict[str, Callable[[], nn.Module]] = {
     "main": RayEstimator, "gru": GRUEstimator, "convgru": ConvGRUEstimator, "agg": RayEstimator,
-    "fast": functools.partial(RayEstimator, d_model=64, layers=2, ff_dim=128, unet_width=32, attention_dropout=0.0),
+    "fast": functools.partial(RayEstimator, d_model=64, layers=2, ff_dim=128, unet_width=24, azimuth_patch=3,
+                              attention_dropout=0.0),
 }
-"""Variant name -> network. ``agg`` shares the main network and differs only in its training loss; ``fast`` is
-the main network narrowed for one CPU core of the robot (about a quarter of the multiply-adds). ``fast`` also
-trains without attention-weight dropout: drawing that (B, heads, 180, 180) mask was 38 % of a CPU training
-step, and without it attention runs as one fused kernel; inference is unchanged."""
+"""Variant name -> network. ``agg`` shares the main network and differs only in its training loss. ``fast`` is
+the main network cut down for one CPU core of the robot: narrower (d_model 64, 2 layers, U-Net width 24) and
+with one token per 6 degrees (``azimuth_patch=3``; each token outputs its 3 rays), so that attention and the
+U-Net work on 60 positions instead of 180; docs/performance.md has its latency and accuracy. It trains without
+attention-weight dropout: drawing that (B, heads, T, T) mask was 38 % of a CPU training step, and without it
+attention runs as one fused kernel; inference is unchanged."""
 
 
 def build_estimator(variant: str) -> nn.Module:
-    """A freshly initialised network of the named variant (main, gru, convgru, agg)."""
+    """A freshly initialised network of the named variant (main, gru, convgru, agg, fast)."""
     if variant not in ESTIMATORS:
         raise ReasanError(f"unknown estimator variant {variant!r}; valid: {', '.join(ESTIMATORS)}")
     return ESTIMATORS[variant]()

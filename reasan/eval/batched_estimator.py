@@ -37,7 +37,11 @@ class BatchedEstimator:
         if path.suffix == ".onnx":
             from reasan.deploy.pipeline import _Estimator
 
-            self.session = _Estimator(path, num_threads=1).session  # checks family, inputs and outputs
+            onnx_estimator = _Estimator(path, num_threads=1)  # checks family, inputs and outputs
+            if onnx_estimator.streaming:
+                raise ReasanError(f"{str(path)!r} is the estimator's one-tick graph; the batched evaluation runs the "
+                                  f"full-history one: give {str(path.with_name('estimator.onnx'))!r} or the folder")
+            self.session = onnx_estimator.session
         else:
             from reasan.estimator.model import build_estimator
             from reasan.estimator.trainer import load_weights

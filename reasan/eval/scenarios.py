@@ -162,19 +162,19 @@ class ScenarioWorlds:
         return policy
 
     def _pipeline(self):
-        from reasan.deploy.pipeline import ESTIMATOR_FILE, POLICY_FILE, Pipeline
+        from reasan.deploy.pipeline import POLICY_FILE, Pipeline, estimator_onnx
 
-        def onnx(path: Path | None, file: str) -> Path | None:
+        def onnx(path: Path | None, file: str | None) -> Path | None:
             if path is None:
                 return None
             path = Path(path)
-            out = path / file if path.is_dir() else path
+            out = (path / file if file else estimator_onnx(path)) if path.is_dir() else path
             if out.suffix != ".onnx":
                 raise ReasanError(f"--onnx needs ONNX files; {str(path)!r} is not one (export it with reasan-export)")
             return out
 
         s = self.system
-        est = onnx(s.estimator, ESTIMATOR_FILE) if self.cfg.rays == "estimator" else None
+        est = onnx(s.estimator, None) if self.cfg.rays == "estimator" else None
         return Pipeline(loco=onnx(s.loco, POLICY_FILE), shield=onnx(s.shield, POLICY_FILE),
                         nav=onnx(s.nav, POLICY_FILE) if s.top == "nav" else None, estimator=est)
 

@@ -10,7 +10,7 @@ import torch
 from reasan.cli.bench import main as bench_main
 from reasan.errors import ReasanError
 from reasan.estimator.dataset import ShardDataset, ShardWriter
-from reasan.estimator.export import estimator_metadata, export_onnx
+from reasan.estimator.export import estimator_metadata, export_onnx, export_step_onnx
 from reasan.estimator.loss import conservative_loss
 from reasan.estimator.model import build_estimator
 from reasan.cli.bench_estimator import bench_estimator, evaluation_frames
@@ -32,6 +32,7 @@ def setup(tmp_path_factory):
         models[variant] = build_estimator(variant).eval()
         (root / variant).mkdir()
         export_onnx(models[variant], root / variant / "estimator.onnx", estimator_metadata(variant, 1, 0.0))
+    export_step_onnx(models["fast"], root / "fast" / "estimator_step.onnx", estimator_metadata("fast", 1, 0.0))
     return root, models
 
 
@@ -50,6 +51,8 @@ def test_rows_match_torch_on_the_same_frames(setup):
         assert row["mae_m"] == pytest.approx(float((pred - rays).abs().mean()) * 3.0, rel=1e-4)
         assert 0.0 < row["median_ms"] <= row["p99_ms"]
     first, second = r["models"]
+    assert 0.0 < first["step_median_ms"] <= first["step_p99_ms"]  # fast has the one-tick graph, main not
+    assert second["step_median_ms"] is None
     assert first["loss_vs_first"] == 1.0
     assert second["loss_vs_first"] == pytest.approx(second["conservative_loss"] / first["conservative_loss"])
 
@@ -76,3 +79,5 @@ def test_cli_writes_json_and_rejects_bad_input_in_one_line(setup, tmp_path, caps
         bench_estimator([root / "policy"], root / "data")
     with pytest.raises(ReasanError, match="is not a folder"):
         bench_estimator([root / "fast"], root / "missing")
+    with pytest.raises(ReasanError, match="is not a full-history estimator graph"):
+        bench_estimator([root / "fast" / "estimator_step.onnx"], root / "data")

@@ -149,6 +149,68 @@ def test_full_chain_with_estimator_matches_torch(stack):
     assert set(out.timings_ms) == {"estimator", "nav", "shield", "loco"}
 
 
+@pytest.fixture(scope="module")
+def fast_estimator(tmp_path_factory):
+    """A random-weight fast estimator exported as reasan-train estimator --export does (both graphs)."""
+    from reasan.estimator.export import export_estimator
+    from reasan.estimator.model import build_estimator
+    from reasan.estimator.trainer import CHECKPOINT_FORMAT
+    from reasan.train.checkpoint import save_atomic
+
+    torch.manual_seed(3)
+    model = build_estimator("fast")
+    with torch.no_grad():  # BatchNorm statistics that are not the identity
+        model(torch.rand(4, 15, 30, 180), torch.randn(4, 15, 6))
+    root = tmp_path_factory.mktemp("fast-estimator")
+    save_atomic({"format": CHECKPOINT_FORMAT, "variant": "fast", "epoch": 1, "val_loss": 0.1,
+                 "model": model.eval().state_dict()}, root / "run" / "best.pt")
+    export_estimator(root / "run", root / "estimator")
+    return root / "estimator"
+
+
+def test_pipeline_runs_the_one_tick_estimator_graph_like_the_full_one(stack, fast_estimator):
+    from reasan.deploy.pipeline import estimator_onnx
+
+    assert estimator_onnx(fast_estimator).name == "estimator_step.onnx"
+    assert estimator_onnx(stack["models"] / "estimator").name == "estimator.onnx"  # older exports: the full graph
+    models = stack["models"]
+    pipes = [Pipeline(loco=models / "loco/policy.onnx", shield=models / "shield/policy.onnx",
+                      estimator=fast_estimator / name) for name in ("estimator_step.onnx", "estimator.onnx")]
+    assert [p.estimator.streaming for p in pipes] == [True, False]
+    rng = np.random.default_rng(4)
+    worst = 0.0
+    for tick in range(20):
+        if tick == 12:
+            for pipe in pipes:
+                pipe.reset()
+        s = random_sensors(rng, lidar_grid=rng.uniform(0, 3, (30, 180)), command=rng.uniform(-1, 1, 3))
+        step, full = (pipe.tick(s) for pipe in pipes)
+        worst = max(worst, float(np.abs(step.rays - full.rays).max()))
+        np.testing.assert_allclose(step.loco_action, full.loco_action, atol=1e-4)
+    assert worst <= 1e-4
+
+
+def test_estimator_graph_with_wrong_state_is_refused(tmp_path):
+    class Step(nn.Module):
+        def forward(self, grid, imu, frames_in, first):
+            return grid.sum(1) + imu.sum() + first, frames_in
+
+    path = tmp_path / "estimator_step.onnx"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(Step(), (torch.zeros(1, 30, 180), torch.zeros(1, 6), torch.zeros(1, 9, 32, 180), torch.zeros(1)),
+                          str(path), input_names=["grid", "imu", "frames_in", "first"],
+                          output_names=["rays", "frames_out"], opset_version=17, dynamo=False)
+    proto = onnx.load(str(path))
+    entry = proto.metadata_props.add()
+    entry.key, entry.value = METADATA_KEY, json.dumps({"family": "estimator"})
+    onnx.save(proto, str(path))
+    with pytest.raises(ReasanError, match=r"input 'frames_in' is \[1, 9, 32, 180\]; expected \[1, 14, 32, 180\]"):
+        from reasan.deploy.pipeline import _Estimator
+
+        _Estimator(path, 1)
+
+
 def test_loco_only_pipeline(stack):
     pipe = Pipeline.from_models_dir(stack["models"], modules=("loco",))
     out = pipe.tick(random_sensors(np.random.default_rng(2), command=[9.0, -9.0, 0.5]))

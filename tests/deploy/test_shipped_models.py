@@ -38,12 +38,17 @@ ESTIMATOR_CARD_KEYS = {"module", "variant", "date", "epochs", "trained_on", "tra
 def test_shipped_estimator_onnx_matches_weights_and_has_card(model_dir):
     import torch
 
-    from reasan.estimator.export import PARITY_TOLERANCE as ESTIMATOR_TOLERANCE, onnx_parity
+    from reasan.estimator.export import PARITY_TOLERANCE as ESTIMATOR_TOLERANCE, onnx_parity, step_parity
     from reasan.estimator.model import build_estimator
 
     weights = torch.load(model_dir / "estimator.pt", map_location="cpu", weights_only=True)
     model = build_estimator(weights["variant"])
     model.load_state_dict(weights["model"])
     assert onnx_parity(model, model_dir / "estimator.onnx") <= ESTIMATOR_TOLERANCE
+    step = model_dir / "estimator_step.onnx"
+    if model_dir.name == "estimator":  # the pipeline's default runs the one-tick graph
+        assert step.is_file()
+    if step.is_file():
+        assert step_parity(model, step) <= ESTIMATOR_TOLERANCE
     card = json.loads((model_dir / "card.json").read_text())
     assert ESTIMATOR_CARD_KEYS <= set(card) and card["variant"] == weights["variant"]

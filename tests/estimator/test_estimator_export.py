@@ -1,5 +1,5 @@
-"""ONNX export of the main and fast estimators: names, static shapes, metadata, torch/ONNX Runtime parity,
-refusal."""
+"""ONNX export of the main and fast estimators: both graphs (full history, one tick), names, static shapes,
+metadata, torch/ONNX Runtime parity, refusal."""
 
 import json
 
@@ -33,8 +33,8 @@ def checkpoint(tmp_path_factory, request):
 def test_export_writes_a_matching_onnx_model(checkpoint, tmp_path):
     path, model, variant = checkpoint
     summary = export_estimator(path, tmp_path)
-    assert {p.name for p in tmp_path.iterdir()} == {"estimator.onnx", "estimator.pt", "export.json"}
-    assert summary["parity_max_abs_error"] <= 1e-4
+    assert {p.name for p in tmp_path.iterdir()} == {"estimator.onnx", "estimator_step.onnx", "estimator.pt", "export.json"}
+    assert summary["parity_max_abs_error"] <= 1e-4 and summary["step_parity_max_abs_error"] <= 1e-4
 
     proto = onnx.load(str(tmp_path / "estimator.onnx"))
     shapes = {v.name: [d.dim_value for d in v.type.tensor_type.shape.dim] for v in (*proto.graph.input, *proto.graph.output)}
@@ -59,6 +59,32 @@ def test_export_writes_a_matching_onnx_model(checkpoint, tmp_path):
     assert weights["variant"] == variant and "optimizer" not in weights
 
 
+def test_step_graph_carries_the_frame_encodings(checkpoint, tmp_path):
+    path, model, variant = checkpoint
+    export_estimator(path, tmp_path)
+    proto = onnx.load(str(tmp_path / "estimator_step.onnx"))
+    shapes = {v.name: [d.dim_value for d in v.type.tensor_type.shape.dim] for v in (*proto.graph.input, *proto.graph.output)}
+    assert shapes == {"grid": [1, 30, 180], "imu": [1, 6], "frames_in": [1, 14, 32, 180], "first": [1],
+                      "rays": [1, 180], "frames_out": [1, 14, 32, 180]}
+    meta = json.loads({p.key: p.value for p in proto.metadata_props}["reasan"])
+    assert meta["graph"] == "step" and meta["variant"] == variant and meta["state_shape"] == [1, 14, 32, 180]
+    # fed tick by tick, it gives the full network's rays on the padded history
+    session = ort.InferenceSession(str(tmp_path / "estimator_step.onnx"))
+    rng = np.random.default_rng(2)
+    grids, imus, state = [], [], np.zeros((1, 14, 32, 180), np.float32)
+    for tick in range(17):
+        grids.append(rng.uniform(0, 1, (30, 180)).astype(np.float32))
+        imus.append(rng.standard_normal(6).astype(np.float32))
+        rays, state = session.run(["rays", "frames_out"], {"grid": grids[-1][None], "imu": imus[-1][None],
+                                                           "frames_in": state, "first": np.array([tick == 0], np.float32)})
+        pad = max(15 - len(grids), 0)
+        grid = np.stack([np.zeros((30, 180), np.float32)] * pad + grids[-15:])[None]
+        imu = np.stack([imus[0]] * pad + imus[-15:])[None]
+        with torch.inference_mode():
+            expected = model(torch.from_numpy(grid), torch.from_numpy(imu)).numpy()
+        assert np.abs(rays - expected).max() <= 1e-4
+
+
 def test_export_is_refused_when_parity_fails(checkpoint, tmp_path):
     with pytest.raises(ReasanError, match="export rejected"):  # a negative tolerance: any difference, even 0, fails
         export_estimator(checkpoint[0], tmp_path, tolerance=-1.0)
@@ -77,4 +103,15 @@ def test_export_never_replaces_a_policy_folder_and_reexport_swaps(checkpoint, tm
     (out / "card.json").write_text("{}")
     summary = export_estimator(checkpoint[0], out)
     assert "estimator.onnx" in summary["replaced"] and summary["dropped"] == ["card.json"]
-    assert sorted(p.name for p in out.iterdir()) == ["estimator.onnx", "estimator.pt", "export.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["estimator.onnx", "estimator.pt", "estimator_step.onnx", "export.json"]
+
+
+def test_step_export_leaves_the_network_untouched(tmp_path):
+    """Exporting the wrapper once left the network in training mode with BatchNorm statistics overwritten."""
+    from reasan.estimator.export import estimator_metadata, export_step_onnx
+
+    model = build_estimator("fast").eval()
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    export_step_onnx(model, tmp_path / "estimator_step.onnx", estimator_metadata("fast", 1, 0.0))
+    assert not model.training
+    assert all(torch.equal(v, before[k]) for k, v in model.state_dict().items())

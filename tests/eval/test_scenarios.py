@@ -135,6 +135,12 @@ def test_batched_estimator_history(tmp_path):
     empty.mkdir()
     with pytest.raises(ReasanError, match="holds no estimator"):
         BatchedEstimator(empty, 1)
+    from reasan.estimator.export import estimator_metadata, export_step_onnx
+
+    step = tmp_path / "estimator_step.onnx"
+    export_step_onnx(build_estimator("fast"), step, estimator_metadata("fast", 0, None))
+    with pytest.raises(ReasanError, match="one-tick graph; the batched evaluation runs the full-history one"):
+        BatchedEstimator(step, 1)
 
 
 # -- episodes -------------------------------------------------------------------------------------------
