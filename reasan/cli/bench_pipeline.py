@@ -72,7 +72,8 @@ def random_estimator_onnx(path: Path, variant: str = "fast", step: bool = True) 
 def _pipeline_models(models_dir: Path, tmp: Path) -> tuple[dict[str, Path], dict[str, str]]:
     """Each module's ONNX: the one in models_dir where it exists, else a random-weight one in tmp."""
     from reasan.artifacts import ESTIMATOR_STEP_FILE
-    from reasan.deploy.pipeline import POLICY_FILE, estimator_onnx
+    from reasan.deploy.estimator import estimator_onnx
+    from reasan.deploy.pipeline import POLICY_FILE
 
     paths, sources = {}, {}
     for module in ("loco", "shield", "nav"):

@@ -22,24 +22,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import onnxruntime as ort
 
-from reasan.artifacts import ESTIMATOR_STEP_FILE, KIND_FILES, onnx_session, session_metadata, sha256_file
-from reasan.deploy.history import SensorHistory
+from reasan.artifacts import KIND_FILES, sha256_file
+from reasan.deploy.estimator import ESTIMATOR_FILE, OnnxEstimator, estimator_onnx
 from reasan.deploy.model_check import check_family, check_ray_count
-from reasan.deploy.policy import OnnxPolicy
+from reasan.deploy.policy import OnnxPolicy, all_finite
 from reasan.errors import ReasanError
-from reasan.interface import (
-    ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, GRID_RANGE_M, GRID_SHAPE, HISTORY_FRAMES, IMU_DIM,
-    LOCO_COMMAND_LIMITS, NAV_PROPRIO_LAYOUT, NUM_RAYS, SHIELD_PROPRIO_LAYOUT,
-)
+from reasan.interface import GRID_SHAPE, LOCO_COMMAND_LIMITS, NAV_PROPRIO_LAYOUT, NUM_RAYS, SHIELD_PROPRIO_LAYOUT
 
 MODULES = ("estimator", "nav", "shield", "loco")
 """Top to bottom; data flows estimator -> nav -> shield -> loco."""
 CHAINS = (("loco",), ("shield", "loco"), ("nav", "shield", "loco"))
 """The policy chains a pipeline can run (the estimator may precede the last two)."""
 RAY_SOURCES = ("gt", "estimator")
-ESTIMATOR_FILE = KIND_FILES["estimator"][0]
 POLICY_FILE = KIND_FILES["policy"][0]
 
 
@@ -52,6 +47,20 @@ _SOURCE_SIZES = {
     "input_velocity_command": 3, "goal_pos_xy_yaw_frame": 2,
 }
 """Every observation term the pipeline can fill, with its size (last_action: the module's action count)."""
+
+
+LOCO_METADATA_FIELDS = ("joint_names", "default_joint_pos_rad", "obs_layout", "action_scale", "hip_scale_factor",
+                        "action_smoothing")
+"""What the pipeline reads from a loco model's metadata to build its observation and joint targets."""
+
+
+def require_fields(metadata: dict, fields: tuple[str, ...], path: Path, module: str) -> None:
+    """One-line ReasanError naming the first of ``fields`` that ``metadata`` lacks."""
+    missing = [f for f in fields if f not in metadata]
+    if missing:
+        raise ReasanError(f"{module} model {str(path)!r}: its metadata lacks {missing[0]!r}"
+                          f"{f' (and {len(missing) - 1} more)' if len(missing) > 1 else ''}, which the pipeline needs; "
+                          f"re-export it with reasan-export")
 
 
 class PipelineWarning(UserWarning):
@@ -122,12 +131,6 @@ def _vector(value, shape: tuple[int, ...], name: str) -> np.ndarray:
     return x
 
 
-def all_finite(x: np.ndarray) -> bool:
-    """Whether every element is finite, in one reduction: a float64 sum of float32 values cannot overflow, and any
-    NaN or inf (or +inf and -inf together) leaves it non-finite."""
-    return bool(np.isfinite(x.sum(dtype=np.float64)))
-
-
 def _layout_plan(layout: list[dict], module: str, action_size: int) -> list[tuple[str, np.ndarray]]:
     """(source name, per-element scale) for each observation term; unknown terms are an error."""
     plan = []
@@ -156,79 +159,6 @@ class _ObsBuilder:
         return np.concatenate([sources[name] for name in self.names])[None] * self.scale
 
 
-def estimator_onnx(folder: Path) -> Path:
-    """The estimator graph the pipeline runs from an exported folder: the one-tick graph where the folder has
-    one (it encodes one frame per tick), else the full-history graph (exports before the one-tick graph)."""
-    folder = Path(folder)
-    step = folder / ESTIMATOR_STEP_FILE
-    return step if step.is_file() else folder / ESTIMATOR_FILE
-
-
-class _Estimator:
-    """ONNX estimator, either graph of reasan.interface: the full-history one (grid (1, 15, 30, 180) normalised
-    /3 and imu (1, 15, 6) = (gravity, gyro rad/s), oldest first, from a SensorHistory) or the one-tick one
-    (this tick's grid and imu, plus the frame encodings it returned last tick). Either gives the rays
-    (1, 180) of the same history: after reset, grids zero-padded and the IMU padded with the first frame,
-    as in its training data."""
-
-    def __init__(self, path: Path, num_threads: int):
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = num_threads
-        options.inter_op_num_threads = 1
-        self.path = path
-        self.session = onnx_session(path, options)
-        self.metadata = session_metadata(self.session)
-        check_family(self.metadata.get("family"), "estimator", path, "the pipeline's estimator slot")
-        inputs = {i.name: i.shape for i in self.session.get_inputs()}
-        outputs = {o.name: o.shape for o in self.session.get_outputs()}
-        self.streaming = set(inputs) == set(ESTIMATOR_STEP_INPUTS)
-        frames = [] if self.streaming else [HISTORY_FRAMES]
-        want_in = {"grid": [1, *frames, *GRID_SHAPE], "imu": [1, *frames, IMU_DIM]}
-        want_out = {"rays": [1, NUM_RAYS]}
-        if self.streaming:
-            state = inputs[ESTIMATOR_STEP_INPUTS[2]]
-            if len(state) < 3 or not all(isinstance(d, int) for d in state):
-                raise ReasanError(f"estimator {str(path)!r}: state input {ESTIMATOR_STEP_INPUTS[2]!r} is {state}; it "
-                                  f"needs a static shape [1, {HISTORY_FRAMES - 1}, ...]; re-export it")
-            want_in.update({ESTIMATOR_STEP_INPUTS[2]: [1, HISTORY_FRAMES - 1, *state[2:]], ESTIMATOR_STEP_INPUTS[3]: [1]})
-            want_out[ESTIMATOR_STEP_OUTPUTS[1]] = list(state)
-        for kind, got_all, want_all in (("input", inputs, want_in), ("output", outputs, want_out)):
-            for name, shape in want_all.items():
-                got = got_all.get(name)
-                if got is None or len(got) != len(shape) or any(isinstance(d, int) and d != n for d, n in zip(got, shape)):
-                    raise ReasanError(f"estimator {str(path)!r}: {kind} {name!r} is {got}; expected {shape} "
-                                      f"({kind}s: {list(got_all)}); re-export it with reasan-train estimator --export")
-        if self.metadata.get("history_order", "oldest_first") != "oldest_first":
-            raise ReasanError(f"estimator {str(path)!r} expects its history {self.metadata['history_order']}; "
-                              f"the pipeline feeds it oldest first")
-        self.grid_scale_m = float(self.metadata.get("grid_scale_m", GRID_RANGE_M))
-        if self.streaming:
-            self.state = np.zeros(inputs[ESTIMATOR_STEP_INPUTS[2]], np.float32)
-            self._first = np.ones(1, np.float32)
-        else:
-            self.history = SensorHistory(1, self.grid_scale_m)
-
-    def reset(self) -> None:
-        if self.streaming:
-            self._first[:] = 1.0
-        else:
-            self.history.reset()
-
-    def __call__(self, grid_m: np.ndarray, gravity: np.ndarray, gyro: np.ndarray) -> np.ndarray:
-        imu = np.concatenate([gravity, gyro])[None]
-        if self.streaming:
-            feeds = dict(zip(ESTIMATOR_STEP_INPUTS, (grid_m[None] / self.grid_scale_m, imu, self.state, self._first)))
-            rays, self.state = self.session.run(list(ESTIMATOR_STEP_OUTPUTS), feeds)
-            self._first[:] = 0.0
-        else:
-            self.history.push(grid_m[None], imu)
-            (rays,) = self.session.run(["rays"], {"grid": self.history.grid, "imu": self.history.imu})
-        rays = rays.reshape(-1)
-        if not all_finite(rays):
-            raise ReasanError("the estimator produced non-finite rays; check the LiDAR grid and the model")
-        return rays
-
-
 class Pipeline:
     """estimator -> nav -> shield -> loco on ONNX Runtime (CPU, ``num_threads`` intra-op threads each).
 
@@ -252,7 +182,7 @@ class Pipeline:
         for module in ("nav", "shield", "loco"):
             if module in self.paths:
                 self.policies[module] = self._load_policy(module, self.paths[module], num_threads)
-        self.estimator = _Estimator(self.paths["estimator"], num_threads) if estimator is not None else None
+        self.estimator = OnnxEstimator(self.paths["estimator"], num_threads) if estimator is not None else None
         self._check_loco()
         for module in ("shield", "nav"):
             if module in self.policies:
@@ -296,6 +226,7 @@ class Pipeline:
         meta = loco.metadata
         if list(loco.input_dims) != ["obs"]:
             raise ReasanError(f"loco model {str(self.paths['loco'])!r} takes inputs {list(loco.input_dims)}; expected 'obs'")
+        require_fields(meta, LOCO_METADATA_FIELDS, self.paths["loco"], "loco")
         names = meta["joint_names"]
         if loco.num_actions != len(names) or len(meta["default_joint_pos_rad"]) != len(names):
             raise ReasanError(f"loco model has {loco.num_actions} actions for {len(names)} joints; re-export it")

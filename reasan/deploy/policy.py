@@ -17,6 +17,12 @@ from reasan.errors import ReasanError
 from reasan.interface import STATE_INPUTS, STATE_OUTPUTS
 
 
+def all_finite(x: np.ndarray) -> bool:
+    """Whether every element is finite, in one reduction: a float64 sum of float32 values cannot overflow, and any
+    NaN or inf (or +inf and -inf together) leaves it non-finite."""
+    return bool(np.isfinite(x.sum(dtype=np.float64)))
+
+
 class Policy:
     """Common interface: ``act(*inputs) -> actions (B, num_actions)``, ``reset(mask (B,))``.
 
@@ -60,7 +66,7 @@ class Policy:
     def _finite(self, x) -> bool:
         if hasattr(x, "isfinite"):  # a tensor of the simulator side (duck-typed: no torch import here)
             return bool(x.isfinite().all())
-        return bool(np.isfinite(x).all())
+        return all_finite(np.asarray(x))
 
 
 class OnnxPolicy(Policy):
@@ -77,6 +83,9 @@ class OnnxPolicy(Policy):
         self.metadata = session_metadata(self.session)
         if not self.metadata:
             raise ReasanError(f"{str(path)!r} has no reasan metadata; export it with reasan-export")
+        if "family" not in self.metadata:
+            raise ReasanError(f"{str(path)!r}: its metadata lacks 'family' (loco, shield or nav); re-export it with "
+                              f"reasan-export")
         self.family = self.metadata["family"]
         self.batch = batch
         inputs = {i.name: i.shape for i in self.session.get_inputs()}

@@ -35,9 +35,9 @@ class BatchedEstimator:
         self.session = None
         self.grid_scale_m = GRID_RANGE_M
         if path.suffix == ".onnx":
-            from reasan.deploy.pipeline import _Estimator
+            from reasan.deploy.estimator import OnnxEstimator
 
-            onnx_estimator = _Estimator(path, num_threads=1)  # checks family, inputs and outputs
+            onnx_estimator = OnnxEstimator(path, num_threads=1)  # checks family, inputs and outputs
             if onnx_estimator.streaming:
                 raise ReasanError(f"{str(path)!r} is the estimator's one-tick graph; the batched evaluation runs the "
                                   f"full-history one: give {str(path.with_name('estimator.onnx'))!r} or the folder")

@@ -162,7 +162,8 @@ class ScenarioWorlds:
         return policy
 
     def _pipeline(self):
-        from reasan.deploy.pipeline import POLICY_FILE, Pipeline, estimator_onnx
+        from reasan.deploy.estimator import estimator_onnx
+        from reasan.deploy.pipeline import POLICY_FILE, Pipeline
 
         def onnx(path: Path | None, file: str | None) -> Path | None:
             if path is None:

@@ -169,7 +169,7 @@ def fast_estimator(tmp_path_factory):
 
 
 def test_pipeline_runs_the_one_tick_estimator_graph_like_the_full_one(stack, fast_estimator):
-    from reasan.deploy.pipeline import estimator_onnx
+    from reasan.deploy.estimator import estimator_onnx
 
     assert estimator_onnx(fast_estimator).name == "estimator_step.onnx"
     assert estimator_onnx(stack["models"] / "estimator").name == "estimator.onnx"  # older exports: the full graph
@@ -206,9 +206,9 @@ def test_estimator_graph_with_wrong_state_is_refused(tmp_path):
     entry.key, entry.value = METADATA_KEY, json.dumps({"family": "estimator"})
     onnx.save(proto, str(path))
     with pytest.raises(ReasanError, match=r"input 'frames_in' is \[1, 9, 32, 180\]; expected \[1, 14, 32, 180\]"):
-        from reasan.deploy.pipeline import _Estimator
+        from reasan.deploy.estimator import OnnxEstimator
 
-        _Estimator(path, 1)
+        OnnxEstimator(path, 1)
 
 
 def test_loco_only_pipeline(stack):
@@ -330,3 +330,22 @@ def test_bench_pipeline_smoke(stack, tmp_path, capsys):
         "estimator": "random weights (temp)", "nav": "random weights (temp)", "shield": "random weights (temp)",
         "loco": str(tmp_path / "models" / "loco" / "policy.onnx")}
     assert len(result["chains"]) == 4 and all(r["median_ms"] > 0 for r in result["modules"].values())
+
+
+def _without(src, dst, field):
+    proto = onnx.load(str(src))
+    entry = next(p for p in proto.metadata_props if p.key == METADATA_KEY)
+    meta = json.loads(entry.value)
+    del meta[field]
+    entry.value = json.dumps(meta)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    onnx.save(proto, str(dst))
+    return dst
+
+
+def test_a_metadata_field_the_contract_needs_is_named(stack, tmp_path):
+    loco = stack["models"] / "loco" / "policy.onnx"
+    with pytest.raises(ReasanError, match="its metadata lacks 'action_smoothing', which the pipeline needs"):
+        Pipeline(loco=_without(loco, tmp_path / "a" / "policy.onnx", "action_smoothing"))
+    with pytest.raises(ReasanError, match="its metadata lacks 'family'"):
+        Pipeline(loco=_without(loco, tmp_path / "b" / "policy.onnx", "family"))
