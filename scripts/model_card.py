@@ -15,7 +15,7 @@ import torch
 
 
 PROVENANCE_KEYS = ("checkpoint", "task", "family", "iteration", "total_env_steps", "train_seconds",
-                   "parity_max_abs_error")
+                   "parity_max_abs_error", "step_parity_max_abs_error")
 """export.json keys that describe where the model came from rather than how to run it."""
 
 
@@ -27,6 +27,7 @@ def main() -> None:
     p.add_argument("--minutes", type=float, required=True, help="wall-clock training minutes")
     p.add_argument("--gpu-minutes", type=float, default=0.0)
     p.add_argument("--notes", default="")
+    p.add_argument("--data", default=None, help="estimator: the collection it trained on, in words")
     p.add_argument("--stages", type=Path, nargs="*", default=[],
                    help="checkpoints that ended earlier training stages (their iterations and minutes are listed)")
     args = p.parse_args()
@@ -63,17 +64,21 @@ def main() -> None:
 
 def estimator_card(args, export: dict) -> None:
     """The estimator's card: epochs, data and losses from its training checkpoint instead of PPO iterations."""
+    from reasan.estimator.model import build_estimator, count_parameters
+
     source = Path(export["checkpoint"])  # the training checkpoint holds the config and the time trained
     ckpt = torch.load(source, map_location="cpu", weights_only=False)
     card = {
         "module": "estimator", "variant": export["variant"], "date": datetime.date.today().isoformat(),
         "epochs": export["epochs"], "val_conservative_loss": export["val_loss"], "trained_on": args.trained_on,
         "training_minutes": args.minutes, "gpu_minutes": args.gpu_minutes,
+        "parameters": count_parameters(build_estimator(export["variant"])),
         "onnx_parity_max_abs_error": export["parity_max_abs_error"],
+        "step_onnx_parity_max_abs_error": export.get("step_parity_max_abs_error"),
         "evaluation": json.loads(args.eval.read_text()),
         "interface": {k: v for k, v in export.items() if k not in PROVENANCE_KEYS + ("variant", "epochs", "val_loss")},
         "train_seconds": ckpt["train_seconds"], "config": ckpt["cfg"], "source_checkpoint": source.name,
-        "notes": args.notes,
+        "data": args.data, "notes": args.notes,
     }
     (args.model_dir / "card.json").write_text(json.dumps(card, indent=2) + "\n")
     print(f"wrote {args.model_dir / 'card.json'}")

@@ -159,6 +159,10 @@ class EstimatorTrainer:
         self.optimizer.load_state_dict(ckpt["optimizer"])
         self.scheduler.load_state_dict(ckpt["scheduler"])
         self.epoch, self.best_val_loss = int(ckpt["epoch"]), float(ckpt["best_val_loss"])
+        # the saved learning rate is the old schedule's; with more epochs the first resumed epoch would run at it
+        # (0 after a finished cosine), so set this epoch's rate on the stretched schedule now
+        for group, base_lr in zip(self.optimizer.param_groups, self.scheduler.base_lrs):
+            group["lr"] = base_lr * _cosine(self.epoch, self.cfg.epochs)
         self.train_seconds = float(ckpt["train_seconds"])
         print(f"resumed from {ckpt['path']} at epoch {self.epoch}")
 

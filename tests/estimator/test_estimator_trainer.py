@@ -50,6 +50,8 @@ def test_train_resume_and_export(data, tmp_path, capsys):
     second = train_main(args(data, run, "--resume", str(run), "--epochs", "3", "--export", str(tmp_path / "export")))
     assert "at epoch 2" in capsys.readouterr().out
     assert [r["epoch"] for r in second["records"]] == [3]
+    # the schedule stretches to 3 epochs: epoch 3 runs at cos-annealed 1e-3 (2/3 of the way), not the old end's 0
+    assert second["records"][0]["lr"] == pytest.approx(1e-3 * 0.25)
     assert second["export"]["variant"] == "gru" and (tmp_path / "export" / "estimator.onnx").is_file()
     assert second["export"]["epochs"] >= 1
 
