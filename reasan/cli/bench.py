@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import platform
 from pathlib import Path
 
 from reasan.cli import user_errors
@@ -105,7 +104,9 @@ def main(argv=None) -> None:
         if rows == 0:
             raise ReasanError("raycast benchmark measured nothing; give --num-worlds one or more positive counts")
         return
-    cpu = f"{os.cpu_count()} cores ({platform.processor() or platform.machine()})"
+    from reasan.cli.bench_pipeline import cpu_model, utc_now
+
+    cpu = f"{os.cpu_count()} cores ({cpu_model()}), {utc_now()}"
     gpu = torch.cuda.get_device_name() if device.startswith("cuda") else "none"
     if args.target == "shield":
         print(f"shield task (stage 2, level 9); CPU: {cpu}; GPU: {gpu}; learner on {device}")

@@ -18,7 +18,8 @@ import onnxruntime as ort
 import torch
 
 from reasan.artifacts import ESTIMATOR_STEP_FILE, onnx_session, resolve_model_file, session_metadata
-from reasan.cli.bench_pipeline import PinnedCore
+from reasan.cli.bench_pipeline import PinnedCore, utc_now
+from reasan.deploy.estimator import episode_start_state
 from reasan.deploy.model_check import check_family
 from reasan.errors import ReasanError
 from reasan.estimator.dataset import ShardDataset
@@ -66,70 +67,81 @@ def _stats(ms: list[float]) -> tuple[float, float]:
     return float(np.median(kept)), float(np.percentile(kept, 99))
 
 
-def time_step_graph(path: Path, data: ShardDataset, frames: np.ndarray) -> tuple[float, float]:
-    """(median, p99) ms per tick of a one-tick graph fed the newest frame of each sample, carrying its state."""
-    session = _one_thread_session(path)
-    state = np.zeros([int(d) for d in next(i.shape for i in session.get_inputs() if i.name == ESTIMATOR_STEP_INPUTS[2])], np.float32)
-    ms = []
-    for n, i in enumerate(frames):
-        grid, imu, _ = (x.numpy() for x in data[int(i)])
-        feeds = dict(zip(ESTIMATOR_STEP_INPUTS, (grid[None, -1], imu[None, -1], state, np.full(1, float(n == 0), np.float32))))
-        start = time.perf_counter()
-        _, state = session.run(list(ESTIMATOR_STEP_OUTPUTS), feeds)
-        ms.append((time.perf_counter() - start) * 1e3)
-    return _stats(ms)
+class _Runner:
+    """One exported estimator under test: its full-history session and, where its folder has one, its one-tick
+    graph with that graph's state; collects predictions and ms per call of both. Only the full graph's rays are
+    scored: the step graph's equal them on the same history (checked at export), and it is timed here on each
+    sample's newest frame in turn."""
 
+    def __init__(self, path: Path):
+        self.path = path
+        self.session, self.meta = estimator_session(path)
+        step = path.with_name(ESTIMATOR_STEP_FILE)
+        self.step = _one_thread_session(step) if step.is_file() else None
+        self.state = None
+        self.preds, self.ms, self.step_ms = [], [], []
 
-def evaluate_model(path: Path, session: ort.InferenceSession, meta: dict, data: ShardDataset,
-                   frames: np.ndarray) -> dict:
-    """Conservative loss and MAE (m) over ``frames`` of ``data``, and ms per call, for one ONNX estimator."""
-    preds, targets, ms = [], [], []
-    for i in frames:
-        grid, imu, rays = (x.numpy()[None] for x in data[int(i)])
+    def __call__(self, grid: np.ndarray, imu: np.ndarray) -> None:
+        """grid (1, 15, 30, 180) normalised, imu (1, 15, 6): the full graph on the history, then the step graph
+        on its newest frame."""
         start = time.perf_counter()
-        (pred,) = session.run(["rays"], {"grid": grid, "imu": imu})
-        ms.append((time.perf_counter() - start) * 1e3)
-        preds.append(pred[0])
-        targets.append(rays[0])
-    pred, target = torch.from_numpy(np.stack(preds)), torch.from_numpy(np.stack(targets))
-    step = path.with_name(ESTIMATOR_STEP_FILE)
-    step_ms = time_step_graph(step, data, frames) if step.is_file() else (None, None)
-    median_ms, p99_ms = _stats(ms)
-    return {
-        "model": str(path), "variant": meta.get("variant"), "frames": len(frames),
-        "conservative_loss": float(conservative_loss(pred, target)),
-        "mae_m": float((pred - target).abs().mean()) * GRID_RANGE_M,
-        "median_ms": median_ms, "p99_ms": p99_ms, "step_median_ms": step_ms[0], "step_p99_ms": step_ms[1],
-    }
+        (pred,) = self.session.run(["rays"], {"grid": grid, "imu": imu})
+        self.ms.append((time.perf_counter() - start) * 1e3)
+        self.preds.append(pred[0])
+        if self.step is not None:
+            if self.state is None:
+                self.state = episode_start_state(self.step, imu[:, -1])
+            feeds = dict(zip(ESTIMATOR_STEP_INPUTS, (grid[:, -1], imu[:, -1], self.state)))
+            start = time.perf_counter()
+            _, self.state = self.step.run(list(ESTIMATOR_STEP_OUTPUTS), feeds)
+            self.step_ms.append((time.perf_counter() - start) * 1e3)
+
+    def row(self, target: torch.Tensor) -> dict:
+        pred = torch.from_numpy(np.stack(self.preds))
+        median_ms, p99_ms = _stats(self.ms)
+        step_ms = _stats(self.step_ms) if self.step_ms else (None, None)
+        return {
+            "model": str(self.path), "variant": self.meta.get("variant"), "frames": len(self.preds),
+            "conservative_loss": float(conservative_loss(pred, target)),
+            "mae_m": float((pred - target).abs().mean()) * GRID_RANGE_M,
+            "median_ms": median_ms, "p99_ms": p99_ms, "step_median_ms": step_ms[0], "step_p99_ms": step_ms[1],
+        }
 
 
 def bench_estimator(models: list[Path], data: Path, limit: int | None = None, cpu: int | None = None) -> dict:
     """Every model in ``models`` (folders or .onnx files) on the same frames; the first is the reference.
-    Pinned to core ``cpu`` (default: the last allowed one) while timing."""
+    Pinned to core ``cpu`` (default: the last allowed one) while timing. The models take turns frame by frame,
+    so that their timings come from the same minutes (this CPU's speed drifts by more than 2x between hours on
+    a shared host) and their ratios hold."""
     pin = PinnedCore(cpu)  # one-line errors before any work
-    paths = [resolve_model_file(m, "estimator", "onnx") for m in models]
-    sessions = [estimator_session(p) for p in paths]
+    runners = [_Runner(resolve_model_file(m, "estimator", "onnx")) for m in models]
     dataset = ShardDataset(shard_folder(data))
     frames = evaluation_frames(len(dataset), limit)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
+    targets = []
     try:
         with pin:
-            rows = [evaluate_model(p, *opened, dataset, frames) for p, opened in zip(paths, sessions)]
+            for i in frames:
+                grid, imu, rays = (x.numpy()[None] for x in dataset[int(i)])
+                for runner in runners:
+                    runner(grid, imu)
+                targets.append(rays[0])
     finally:
         torch.set_num_threads(threads)
+    target = torch.from_numpy(np.stack(targets))
+    rows = [runner.row(target) for runner in runners]
     ref = rows[0]
     for row in rows:
         row["loss_vs_first"] = row["conservative_loss"] / ref["conservative_loss"]
         row["mae_vs_first"] = row["mae_m"] / ref["mae_m"]
-    return {"data": str(shard_folder(data)), "frames": len(frames), "onnxruntime": ort.__version__,
-            "cpu": pin.label,
-            "models": rows}
+    return {"date": utc_now(), "data": str(shard_folder(data)), "frames": len(frames), "onnxruntime": ort.__version__,
+            "cpu": pin.label, "models": rows}
 
 
 def print_estimator(r: dict) -> None:
-    print(f"estimator accuracy and latency on {r['frames']} frames of {r['data']}: ONNX Runtime {r['onnxruntime']}, "
-          f"batch 1, 1 intra-op thread, pinned to {r['cpu']}")
+    print(f"estimator accuracy and latency on {r['frames']} frames of {r['data']}, {r['date']}: ONNX Runtime "
+          f"{r['onnxruntime']}, batch 1, 1 intra-op thread, pinned to {r['cpu']}")
     print(f"{'model':<40} {'variant':<8} {'cons. loss':>10} {'x first':>8} {'MAE m':>7} {'x first':>8} "
           f"{'median ms':>10} {'p99 ms':>7} {'tick ms':>8} {'p99':>7}")
     fmt = lambda x: f"{x:.3f}" if x is not None else "-"  # noqa: E731

@@ -4,6 +4,7 @@ make random-weight stand-ins for modules missing from the models folder."""
 
 from __future__ import annotations
 
+import datetime
 import os
 import platform
 import tempfile
@@ -93,6 +94,22 @@ def _pipeline_models(models_dir: Path, tmp: Path) -> tuple[dict[str, Path], dict
     return paths, sources
 
 
+def cpu_model() -> str:
+    """The CPU's model name (Linux /proc/cpuinfo), else the platform's processor or machine name."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def utc_now() -> str:
+    """The time a benchmark ran, for its header and JSON (CPU speed varies between hours on shared hosts)."""
+    return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+
+
 class PinnedCore:
     """``with PinnedCore(cpu) as pin:`` runs the block on core ``cpu`` (default: the last allowed one) and
     restores the affinity after; the core is checked on construction (one-line error), before any work.
@@ -103,8 +120,7 @@ class PinnedCore:
         self.core = cpu if cpu is not None else (self.allowed[-1] if self.allowed else None)
         if self.core is not None and self.allowed and self.core not in self.allowed:
             raise ReasanError(f"--cpu {self.core} is not available to this process; allowed cores: {self.allowed}")
-        self.label = (f"core {self.core} of {len(self.allowed) or os.cpu_count()} "
-                      f"({platform.processor() or platform.machine()})")
+        self.label = f"core {self.core} of {len(self.allowed) or os.cpu_count()} ({cpu_model()})"
 
     def __enter__(self) -> "PinnedCore":
         if self.core is not None and self.allowed:
@@ -155,15 +171,16 @@ def bench_pipeline(models_dir: Path, ticks: int, warmup: int, cpu: int | None) -
                 module_ms = per_module  # the last chain runs every module
     stats = lambda xs: {"median_ms": float(np.median(xs)), "p99_ms": float(np.percentile(xs, 99))}  # noqa: E731
     return {
-        "cpu": pin.label, "onnxruntime": ort.__version__, "intra_op_threads": 1, "ticks": ticks, "warmup": warmup,
+        "date": utc_now(), "cpu": pin.label, "onnxruntime": ort.__version__, "intra_op_threads": 1, "ticks": ticks,
+        "warmup": warmup,
         "modules": {m: {"model": sources[m], **stats(module_ms[m])} for m in ("estimator", "nav", "shield", "loco")},
         "chains": {name: stats(xs) for name, xs in results.items()},
     }
 
 
 def print_pipeline(r: dict) -> None:
-    print(f"pipeline latency per 50 Hz tick: ONNX Runtime {r['onnxruntime']}, 1 intra-op thread, pinned to {r['cpu']}; "
-          f"{r['ticks']} ticks after {r['warmup']} warm-up")
+    print(f"pipeline latency per 50 Hz tick, {r['date']}: ONNX Runtime {r['onnxruntime']}, 1 intra-op thread, pinned to "
+          f"{r['cpu']}; {r['ticks']} ticks after {r['warmup']} warm-up")
     print(f"{'module / chain':<32} {'median ms':>10} {'p99 ms':>8}  model")
     for m, s in r["modules"].items():
         print(f"{m:<32} {s['median_ms']:>10.3f} {s['p99_ms']:>8.3f}  {s['model']}")

@@ -13,7 +13,8 @@ from reasan.deploy.model_check import check_family
 from reasan.deploy.policy import all_finite
 from reasan.errors import ReasanError
 from reasan.interface import (
-    ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, GRID_RANGE_M, GRID_SHAPE, HISTORY_FRAMES, IMU_DIM, NUM_RAYS,
+    ESTIMATOR_STATE_FRAME_AXIS, ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, GRID_ELEVATION_BINS, GRID_RANGE_M,
+    GRID_SHAPE, HISTORY_FRAMES, IMU_DIM, NUM_RAYS,
 )
 
 ESTIMATOR_FILE = KIND_FILES["estimator"][0]
@@ -25,6 +26,17 @@ def estimator_onnx(folder: Path) -> Path:
     folder = Path(folder)
     step = folder / ESTIMATOR_STEP_FILE
     return step if step.is_file() else folder / ESTIMATOR_FILE
+
+
+def episode_start_state(session: ort.InferenceSession, imu: np.ndarray) -> np.ndarray:
+    """The step graph's state at an episode start (reasan.interface.ESTIMATOR_STEP_INPUTS): the padding frame's
+    encoding, from a run on a zero grid and the first IMU reading ``imu`` (1, 6), repeated over the history."""
+    state_shape = next(i.shape for i in session.get_inputs() if i.name == ESTIMATOR_STEP_INPUTS[2])
+    feeds = dict(zip(ESTIMATOR_STEP_INPUTS, (np.zeros((1, GRID_ELEVATION_BINS, NUM_RAYS), np.float32), imu,
+                                             np.zeros(state_shape, np.float32))))
+    _, frames = session.run(list(ESTIMATOR_STEP_OUTPUTS), feeds)
+    newest = np.take(frames, [-1], axis=ESTIMATOR_STATE_FRAME_AXIS)
+    return np.repeat(newest, HISTORY_FRAMES - 1, axis=ESTIMATOR_STATE_FRAME_AXIS)
 
 
 class OnnxEstimator:
@@ -50,10 +62,10 @@ class OnnxEstimator:
         want_out = {"rays": [1, NUM_RAYS]}
         if self.streaming:
             state = inputs[ESTIMATOR_STEP_INPUTS[2]]
-            if len(state) < 3 or not all(isinstance(d, int) for d in state):
+            if len(state) != 4 or not all(isinstance(d, int) for d in state):
                 raise ReasanError(f"estimator {str(path)!r}: state input {ESTIMATOR_STEP_INPUTS[2]!r} is {state}; it "
-                                  f"needs a static shape [1, {HISTORY_FRAMES - 1}, ...]; re-export it")
-            want_in.update({ESTIMATOR_STEP_INPUTS[2]: [1, HISTORY_FRAMES - 1, *state[2:]], ESTIMATOR_STEP_INPUTS[3]: [1]})
+                                  f"needs a static shape [1, {NUM_RAYS}, {HISTORY_FRAMES - 1}, channels]; re-export it")
+            want_in[ESTIMATOR_STEP_INPUTS[2]] = [1, NUM_RAYS, HISTORY_FRAMES - 1, state[3]]
             want_out[ESTIMATOR_STEP_OUTPUTS[1]] = list(state)
         for kind, got_all, want_all in (("input", inputs, want_in), ("output", outputs, want_out)):
             for name, shape in want_all.items():
@@ -65,24 +77,22 @@ class OnnxEstimator:
             raise ReasanError(f"estimator {str(path)!r} expects its history {self.metadata['history_order']}; "
                               f"the pipeline feeds it oldest first")
         self.grid_scale_m = float(self.metadata.get("grid_scale_m", GRID_RANGE_M))
-        if self.streaming:
-            self.state = np.zeros(inputs[ESTIMATOR_STEP_INPUTS[2]], np.float32)
-            self._first = np.ones(1, np.float32)
-        else:
-            self.history = SensorHistory(1, self.grid_scale_m)
+        self.state: np.ndarray | None = None
+        self.history = None if self.streaming else SensorHistory(1, self.grid_scale_m)
 
     def reset(self) -> None:
         if self.streaming:
-            self._first[:] = 1.0
+            self.state = None  # the next tick starts the history from its own IMU reading
         else:
             self.history.reset()
 
     def __call__(self, grid_m: np.ndarray, gravity: np.ndarray, gyro: np.ndarray) -> np.ndarray:
         imu = np.concatenate([gravity, gyro])[None]
         if self.streaming:
-            feeds = dict(zip(ESTIMATOR_STEP_INPUTS, (grid_m[None] / self.grid_scale_m, imu, self.state, self._first)))
+            if self.state is None:
+                self.state = episode_start_state(self.session, imu)
+            feeds = dict(zip(ESTIMATOR_STEP_INPUTS, (grid_m[None] / self.grid_scale_m, imu, self.state)))
             rays, self.state = self.session.run(list(ESTIMATOR_STEP_OUTPUTS), feeds)
-            self._first[:] = 0.0
         else:
             self.history.push(grid_m[None], imu)
             (rays,) = self.session.run(["rays"], {"grid": self.history.grid, "imu": self.history.imu})

@@ -3,7 +3,7 @@
 
 * ``estimator.onnx``, the whole history: grid [1,15,30,180], imu [1,15,6] -> rays [1,180];
 * ``estimator_step.onnx``, one tick with the frame encodings kept as a state (reasan.estimator.streaming):
-  grid [1,30,180], imu [1,6], frames_in [1,14,32,180], first [1] -> rays [1,180], frames_out [1,14,32,180].
+  grid [1,30,180], imu [1,6], frames_in [1,180,14,32] -> rays [1,180], frames_out [1,180,14,32].
   The deployed pipeline runs this one; it re-encodes one frame per tick instead of 15.
 """
 
@@ -23,13 +23,14 @@ import torch.nn as nn
 from reasan.artifacts import ESTIMATOR_STEP_FILE, KIND_FILES, METADATA_KEY
 from reasan.deploy.model_folder import check_replaceable, publish, staging_folder
 from reasan.errors import ReasanError
+from reasan.deploy.estimator import episode_start_state
 from reasan.deploy.history import SensorHistory
 from reasan.estimator import streaming
 from reasan.estimator.model import build_estimator
 from reasan.estimator.trainer import BEST, load_estimator_checkpoint, load_weights
 from reasan.interface import (
-    ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS, ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, GRID_ELEVATION_BINS, GRID_RANGE_M,
-    HISTORY_FRAMES, IMU_DIM, IMU_LAYOUT, NUM_RAYS,
+    ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS, ESTIMATOR_STATE_FRAME_AXIS, ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS,
+    GRID_ELEVATION_BINS, GRID_RANGE_M, HISTORY_FRAMES, IMU_DIM, IMU_LAYOUT, NUM_RAYS,
 )
 
 OPSET = 17
@@ -55,8 +56,9 @@ def estimator_metadata(variant: str, epochs: int, val_loss: float) -> dict:
 def step_metadata(metadata: dict) -> dict:
     """The full graph's metadata plus what a runtime needs to carry the step graph's state."""
     return {**metadata, "graph": "step", "state_input": ESTIMATOR_STEP_INPUTS[2], "state_output": ESTIMATOR_STEP_OUTPUTS[1],
-            "state_shape": [1, *streaming.STATE_SHAPE], "first_input": ESTIMATOR_STEP_INPUTS[3],
-            "first_semantics": "1.0 on an episode's first tick: frames_in is ignored and the history padded"}
+            "state_shape": [1, *streaming.STATE_SHAPE], "state_frame_axis": ESTIMATOR_STATE_FRAME_AXIS,
+            "episode_start": "run once on a zero grid and the first IMU reading; repeat the newest frame of "
+                             "frames_out along state_frame_axis as frames_in; then run the tick"}
 
 
 def _dummy_inputs(rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -86,8 +88,7 @@ def export_onnx(model: nn.Module, path: Path, metadata: dict) -> None:
 def export_step_onnx(model: nn.Module, path: Path, metadata: dict) -> None:
     """Write ``model`` (eval mode, CPU) as the one-tick streaming graph (reasan.estimator.streaming)."""
     step = streaming.StreamingEstimator(model.eval().cpu())
-    inputs = (torch.rand(1, GRID_ELEVATION_BINS, NUM_RAYS), torch.randn(1, IMU_DIM),
-              torch.rand(1, *streaming.STATE_SHAPE), torch.zeros(1))
+    inputs = (torch.rand(1, GRID_ELEVATION_BINS, NUM_RAYS), torch.randn(1, IMU_DIM), torch.rand(1, *streaming.STATE_SHAPE))
     _write_onnx(step, inputs, path, ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, step_metadata(metadata))
 
 
@@ -113,17 +114,17 @@ def step_parity(model: nn.Module, step_path: Path, ticks: int = PARITY_TICKS, se
     model = model.eval().cpu()
     rng = np.random.default_rng(seed)
     history = SensorHistory(1)
-    state = np.zeros((1, *streaming.STATE_SHAPE), np.float32)
+    state = None
     worst = 0.0
     with torch.inference_mode():
-        for tick in range(ticks):
+        for _ in range(ticks):
             grid_m = rng.uniform(0.0, GRID_RANGE_M, (1, GRID_ELEVATION_BINS, NUM_RAYS)).astype(np.float32)
             imu = rng.standard_normal((1, IMU_DIM)).astype(np.float32)
             history.push(grid_m, imu)
             expected = model(torch.from_numpy(history.grid), torch.from_numpy(history.imu)).numpy()
-            got, state = session.run(list(ESTIMATOR_STEP_OUTPUTS), {
-                "grid": grid_m / history.grid_scale_m, "imu": imu, "frames_in": state,
-                "first": np.full(1, float(tick == 0), np.float32)})
+            state = episode_start_state(session, imu) if state is None else state
+            got, state = session.run(list(ESTIMATOR_STEP_OUTPUTS), dict(zip(ESTIMATOR_STEP_INPUTS, (
+                grid_m / history.grid_scale_m, imu, state))))
             worst = max(worst, float(np.abs(expected - got).max()))
     return worst
 

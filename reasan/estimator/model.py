@@ -149,10 +149,14 @@ class RayEstimator(nn.Module):
 
     def from_frames(self, frames: torch.Tensor) -> torch.Tensor:
         """(B, 15, 32, 180) FrameEncoder features, oldest first -> rays (B, 180)."""
+        return self.from_azimuth_major(frames.permute(0, 3, 1, 2))
+
+    def from_azimuth_major(self, frames: torch.Tensor) -> torch.Tensor:
+        """The same features azimuth first, (B, 180, 15, 32) -> rays (B, 180)."""
         b = frames.shape[0]
-        x = frames + self.temporal[None, :, :, None]
+        x = frames + self.temporal
         # token j holds azimuth bins j*patch .. j*patch + patch - 1 of every frame
-        tokens = self.token(x.permute(0, 3, 1, 2).reshape(b, self.tokens, -1)) + self.spatial  # (B, tokens, d)
+        tokens = self.token(x.reshape(b, self.tokens, -1)) + self.spatial  # (B, tokens, d)
         rays = self.head(self.transformer(tokens).transpose(1, 2))  # (B, tokens) or (B, patch, tokens)
         return rays if self.patch == 1 else rays.transpose(1, 2).reshape(b, NUM_RAYS)
 

@@ -95,7 +95,7 @@ def test_batchnorm_recalibration_gives_the_statistics_inference_sees():
     then equals the output with batch statistics and no dropout on that same batch."""
     torch.manual_seed(0)
     model = build_estimator("fast")
-    grid, imu = torch.rand(8, 15, 30, 180), torch.randn(8, 15, 6)
+    grid, imu = torch.rand(32, 15, 30, 180), torch.randn(32, 15, 6)
     norms = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm1d)]
     for m in norms:
         m.running_mean.fill_(5.0)
@@ -112,7 +112,7 @@ def test_batchnorm_recalibration_gives_the_statistics_inference_sees():
         got = model(grid, imu)
         first_input = model.frames.lidar[1](model.frames.lidar[0](grid.reshape(-1, 30, 180)))
     torch.testing.assert_close(model.frames.lidar[2].running_mean, first_input.mean(dim=(0, 2)))
-    # the rest of the gap is running_var's unbiased estimate over few positions in the deepest U-Net level
+    # the rest of the gap is running_var's unbiased estimate over few positions in the deepest U-Net level (7 per row)
     assert (got - expected).abs().max() < 0.05 and (stale - expected).abs().max() > 0.5
     before = [m.running_mean.clone() for m in norms]
     assert recalibrate_batchnorm(model, [], "cpu") == 0  # no data: statistics kept, not reset

@@ -20,41 +20,33 @@ def trained_like(variant: str) -> torch.nn.Module:
     return model.eval()
 
 
+def episode_start(step: StreamingEstimator, imu: torch.Tensor) -> torch.Tensor:
+    """The padding frame's encoding (a zero grid, the first IMU reading) repeated over the history."""
+    _, frames = step(torch.zeros(imu.shape[0], 30, 180), imu, torch.zeros(imu.shape[0], *STATE_SHAPE))
+    return frames[:, :, -1:].expand(-1, -1, STATE_SHAPE[1], -1).clone()
+
+
 @pytest.mark.parametrize("variant", sorted(ESTIMATORS))
 def test_step_matches_the_full_network_over_episodes(variant):
     model = trained_like(variant)
     step = StreamingEstimator(model)
     rng = np.random.default_rng(1)
     history = SensorHistory(2)
-    state = torch.from_numpy(rng.standard_normal((2, *STATE_SHAPE)).astype(np.float32))  # garbage: first=1 ignores it
     worst = 0.0
     with torch.no_grad():
         for tick in range(22):
             if tick == 17:  # a new episode for both rows
                 history.reset()
             grid_m = rng.uniform(0, 3, (2, 30, 180)).astype(np.float32)
-            imu = rng.standard_normal((2, 6)).astype(np.float32)
-            history.push(grid_m, imu)
+            imu = torch.from_numpy(rng.standard_normal((2, 6)).astype(np.float32))
+            history.push(grid_m, imu.numpy())
             full = model(torch.from_numpy(history.grid), torch.from_numpy(history.imu))
-            first = torch.full((2,), float(tick in (0, 17)))
-            rays, state = step(torch.from_numpy(grid_m / 3.0), torch.from_numpy(imu), state, first)
+            if tick in (0, 17):
+                state = episode_start(step, imu)
+            rays, state = step(torch.from_numpy(grid_m / 3.0), imu, state)
             assert rays.shape == (2, 180) and state.shape == (2, *STATE_SHAPE)
             worst = max(worst, float((full - rays).abs().max()))
     assert worst <= 1e-5
-
-
-def test_first_flag_acts_per_row():
-    model = trained_like("fast")
-    step = StreamingEstimator(model)
-    grid, imu = torch.rand(2, 30, 180), torch.randn(2, 6)
-    state = torch.randn(2, *STATE_SHAPE)
-    with torch.no_grad():
-        both, _ = step(grid, imu, state, torch.tensor([1.0, 0.0]))
-        fresh, _ = step(grid, imu, torch.zeros_like(state), torch.tensor([1.0, 1.0]))
-        carried, _ = step(grid, imu, state, torch.tensor([0.0, 0.0]))
-    torch.testing.assert_close(both[0], fresh[0])
-    torch.testing.assert_close(both[1], carried[1])
-    assert not torch.allclose(fresh[1], carried[1])
 
 
 def test_patches_must_divide_the_rays():
