@@ -211,6 +211,127 @@ def test_estimator_graph_with_wrong_state_is_refused(tmp_path):
         OnnxEstimator(path, 1)
 
 
+def test_loco_only_pipeline(stack):
+    pipe = Pipeline.from_models_dir(stack["models"], modules=("loco",))
+    out = pipe.tick(random_sensors(np.random.default_rng(2), command=[9.0, -9.0, 0.5]))
+    np.testing.assert_allclose(out.loco_command, [2.5, -1.5, 0.5])
+    assert out.shield_command is None and out.rays is None
+    with pytest.raises(ReasanError, match="Sensors.command is missing"):
+        pipe.tick(random_sensors(np.random.default_rng(2)))
+
+
+def test_missing_model_is_a_one_line_error(stack, tmp_path):
+    with pytest.raises(ReasanError) as err:
+        Pipeline.from_models_dir(tmp_path / "models", modules=("shield", "loco"))
+    message = str(err.value)
+    assert "\n" not in message
+    assert "pipeline module 'shield'" in message and "reasan-train shield" in message
+    assert "reasan-export" in message and "models/" in message
+    with pytest.raises(ReasanError, match="pipeline module 'estimator'.*reasan-train estimator"):
+        Pipeline(loco=stack["models"] / "loco/policy.onnx", shield=stack["models"] / "shield/policy.onnx",
+                 estimator=tmp_path / "estimator.onnx")
+
+
+def test_lower_module_mismatch_warns_and_wrong_family_raises(stack, tiny_policy):
+    save_checkpoint = functools.partial(tiny_policy, iteration=3, weight_noise=0.3)
+    root, models = stack["root"], stack["models"]
+    other_loco = save_checkpoint(root / "runs/loco_b/model_7.pt", "loco", config.to_dict(LocoEnvCfg()), seed=11, iteration=7)
+    export_run(other_loco, root / "other/loco")
+    ckpt = save_checkpoint(root / "runs/shield_b/model_3.pt", "shield", {"loco_model": str(root / "other/loco")}, seed=12)
+    export_run(ckpt, root / "other/shield")
+    with pytest.warns(PipelineWarning) as record:
+        Pipeline(loco=models / "loco/policy.onnx", shield=root / "other/shield/policy.onnx")
+    (warning,) = record
+    text = str(warning.message)
+    assert str(root / "other/shield/policy.onnx") in text and str(root / "other/loco") in text
+    assert str(models / "loco/policy.onnx") in text and "iteration 7" in text
+    with pytest.raises(ReasanError, match="is a 'shield' model; the pipeline's loco slot needs a 'loco' model"):
+        Pipeline(loco=models / "shield/policy.onnx")
+    with pytest.raises(ReasanError, match="is a 'nav' model; the pipeline's shield slot"):
+        Pipeline(loco=models / "loco/policy.onnx", shield=models / "nav/policy.onnx")
+    with pytest.raises(ReasanError, match="needs a shield below it"):
+        Pipeline(loco=models / "loco/policy.onnx", nav=models / "nav/policy.onnx")
+
+
+def test_wrong_ray_size_raises(stack):
+    pipe = Pipeline.from_models_dir(stack["models"], modules=("shield", "loco"))
+    rng = np.random.default_rng(3)
+    with pytest.raises(ReasanError, match=r"Sensors.rays has shape \(90,\); expected \(180,\)"):
+        pipe.tick(random_sensors(rng, rays=np.ones(90), command=np.zeros(3)))
+    with pytest.raises(ReasanError, match="Sensors.rays contains NaN"):
+        pipe.tick(random_sensors(rng, rays=np.full(180, np.nan), command=np.zeros(3)))
+    policy = TorchOnnxPolicy(stack["models"] / "shield/policy.onnx")
+    with pytest.raises(ReasanError, match=r"input 'ray_obs' expects 180 values .* given shape \(1, 90\)"):
+        policy.act(torch.zeros(1, 12), torch.zeros(1, 90))
+    with pytest.raises(ReasanError, match=r"takes 2 input\(s\) \(proprio_obs, ray_obs\) but 1 were given"):
+        policy.act(torch.zeros(1, 12))
+    with pytest.raises(ReasanError, match="non-finite observation in input 'proprio_obs'"):
+        policy.act(torch.full((1, 12), float("inf")), torch.zeros(1, 180))
+    torch_policy = TorchPolicy(stack["ckpts"]["shield"])
+    with pytest.raises(ReasanError, match=r"input 'ray_obs' expects 180 values"):
+        torch_policy.act(torch.zeros(1, 12), torch.zeros(1, 179))
+
+
+def test_export_run_of_a_shield_checkpoint(stack):
+    out = stack["models"] / "shield"
+    assert {p.name for p in out.iterdir()} == {"policy.onnx", "policy.pt", "export.json"}
+    session = ort.InferenceSession(str(out / "policy.onnx"), providers=["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()] == ["proprio_obs", "ray_obs", "h_in", "c_in"]
+    assert [o.name for o in session.get_outputs()] == ["actions", "h_out", "c_out"]
+    meta = json.loads(session.get_modelmeta().custom_metadata_map[METADATA_KEY])
+    assert meta["family"] == "shield" and meta["num_actions"] == 3 and meta["obs_dim"] == 192
+    assert [e["name"] for e in meta["proprio_layout"]] == ["base_ang_vel_b", "projected_gravity",
+                                                          "input_velocity_command", "last_action"]
+    assert sum(e["size"] for e in meta["proprio_layout"]) == meta["input_dims"]["proprio_obs"] == 12
+    assert meta["proprio_layout"][0]["scale"] == 0.25
+    rays = meta["ray_layout"]
+    assert rays["num_rays"] == 180 and rays["first_angle_deg"] == -180.0 and rays["step_deg"] == 2.0
+    assert rays["clip_m"] == 3.0 and rays["normalized"]
+    assert meta["output"]["names"] == ["v_x", "v_y", "w_z"] and meta["output"]["units"] == ["m/s", "m/s", "rad/s"]
+    assert meta["output"]["loco_command_limits"] == [2.5, 1.5, 3.0]
+    loco = meta["lower_modules"]["loco"]
+    assert loco["sha256"] == sha256_file(stack["models"] / "loco/policy.onnx")
+    assert loco["task"] == "loco" and loco["iteration"] == 3 and loco["path"] == str(stack["models"] / "loco")
+    nav = json.loads((stack["models"] / "nav/export.json").read_text())
+    assert set(nav["lower_modules"]) == {"shield", "loco"} and nav["input_dims"]["proprio_obs"] == 11
+    assert json.loads((out / "export.json").read_text())["parity_max_abs_error"] <= 1e-5
+    # policy.pt of a ray export loads back as a TorchPolicy
+    assert TorchPolicy(out / "policy.pt").input_dims == {"proprio_obs": 12, "ray_obs": 180}
+
+
+def test_module_fingerprint(stack, tmp_path):
+    assert module_fingerprint(tmp_path / "nothing") == {"path": str(tmp_path / "nothing"), "sha256": None}
+    ckpt = stack["ckpts"]["loco"]
+    by_file = module_fingerprint(ckpt)
+    assert by_file["sha256"] == sha256_file(ckpt) and by_file["iteration"] == 3 and by_file["task"] == "loco"
+    assert module_fingerprint(ckpt.parent)["sha256"] == by_file["sha256"]  # a run folder: its latest checkpoint
+    pt_only = tmp_path / "exported"
+    pt_only.mkdir()
+    (pt_only / "policy.pt").write_bytes((stack["models"] / "loco/policy.pt").read_bytes())
+    assert module_fingerprint(pt_only)["sha256"] == sha256_file(stack["models"] / "loco/policy.pt")
+
+
+def test_bench_pipeline_smoke(stack, tmp_path, capsys):
+    """reasan-bench pipeline with only a loco in models/: shield, nav and estimator are random-weight
+    exports of the release's sizes; two ticks per chain."""
+    import shutil
+
+    from reasan.cli.bench import main
+
+    shutil.copytree(stack["models"] / "loco", tmp_path / "models" / "loco")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PipelineWarning)  # the random modules record the loco they sit on
+        main(["pipeline", "--models-dir", str(tmp_path / "models"), "--ticks", "2", "--warmup", "1",
+              "--out", str(tmp_path / "bench.json")])
+    text = capsys.readouterr().out
+    assert "chain estimator+nav+shield+loco" in text and str(tmp_path / "models" / "loco" / "policy.onnx") in text
+    result = json.loads((tmp_path / "bench.json").read_text())
+    assert {m: r["model"] for m, r in result["modules"].items()} == {
+        "estimator": "random weights (temp)", "nav": "random weights (temp)", "shield": "random weights (temp)",
+        "loco": str(tmp_path / "models" / "loco" / "policy.onnx")}
+    assert len(result["chains"]) == 4 and all(r["median_ms"] > 0 for r in result["modules"].values())
+
+
 def _without(src, dst, field):
     proto = onnx.load(str(src))
     entry = next(p for p in proto.metadata_props if p.key == METADATA_KEY)
