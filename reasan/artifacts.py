@@ -16,11 +16,17 @@ from reasan.interface import METADATA_KEY
 from reasan.paths import resolve_model_path
 
 
-def onnx_session(path: str | Path, options: ort.SessionOptions | None = None) -> ort.InferenceSession:
-    """A CPU InferenceSession of ``path``; a file ONNX Runtime cannot read is a ReasanError naming it."""
+def onnx_session(path: str | Path, num_threads: int | None = None) -> ort.InferenceSession:
+    """A CPU InferenceSession of ``path`` (with ``num_threads``: that many intra-op threads and one inter-op thread,
+    as the runtime and its benchmarks run); a file ONNX Runtime cannot read is a ReasanError naming it."""
     path = Path(path)
     if not path.is_file():
         raise ReasanError(f"ONNX model {str(path)!r} not found; export one with reasan-export RUN --out DIR")
+    options = None
+    if num_threads is not None:
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = num_threads
+        options.inter_op_num_threads = 1
     try:
         return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
     except Exception as err:  # onnxruntime raises its own Fail/InvalidProtobuf/... types

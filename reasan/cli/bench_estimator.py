@@ -44,15 +44,9 @@ def evaluation_frames(num_frames: int, limit: int | None) -> np.ndarray:
     return np.linspace(0, num_frames - 1, limit).round().astype(np.int64)
 
 
-def _one_thread_session(path: Path) -> ort.InferenceSession:
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = options.inter_op_num_threads = 1
-    return onnx_session(path, options)
-
-
 def estimator_session(path: Path) -> tuple[ort.InferenceSession, dict]:
     """A one-thread session of an exported estimator and its metadata; one-line error for any other model."""
-    session = _one_thread_session(path)
+    session = onnx_session(path, num_threads=1)
     meta = session_metadata(session)
     check_family(meta.get("family"), "estimator", path, "reasan-bench estimator")
     if {i.name for i in session.get_inputs()} != set(ESTIMATOR_INPUTS):
@@ -77,7 +71,7 @@ class _Runner:
         self.path = path
         self.session, self.meta = estimator_session(path)
         step = path.with_name(ESTIMATOR_STEP_FILE)
-        self.step = _one_thread_session(step) if step.is_file() else None
+        self.step = onnx_session(step, num_threads=1) if step.is_file() else None
         self.state = None
         self.preds, self.ms, self.step_ms = [], [], []
 

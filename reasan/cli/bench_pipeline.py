@@ -55,18 +55,18 @@ def random_policy_onnx(family: str, path: Path, env_cfg: dict | None = None, see
     return path
 
 
-def random_estimator_onnx(path: Path, variant: str = "fast", step: bool = True) -> Path:
-    """reasan.estimator's network (random weights) exported with its metadata: the one-tick graph (the one the
-    pipeline runs, estimator_step.onnx) or, with ``step=False``, the full-history graph."""
+def random_estimator_onnx(path: Path, variant: str = "fast") -> Path:
+    """reasan.estimator's network (random weights) exported with its metadata as the one-tick graph (the one the
+    pipeline runs, estimator_step.onnx)."""
     import torch
 
-    from reasan.estimator.export import estimator_metadata, export_onnx, export_step_onnx
+    from reasan.estimator.export import estimator_metadata, export_step_onnx
     from reasan.estimator.model import build_estimator
 
     torch.manual_seed(0)
     path.parent.mkdir(parents=True, exist_ok=True)
     metadata = {**estimator_metadata(variant, 0, None), "random_weights": True}
-    (export_step_onnx if step else export_onnx)(build_estimator(variant), path, metadata)
+    export_step_onnx(build_estimator(variant), path, metadata)
     return path
 
 

@@ -47,11 +47,8 @@ class OnnxEstimator:
     as in its training data."""
 
     def __init__(self, path: Path, num_threads: int):
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = num_threads
-        options.inter_op_num_threads = 1
         self.path = path
-        self.session = onnx_session(path, options)
+        self.session = onnx_session(path, num_threads)
         self.metadata = session_metadata(self.session)
         check_family(self.metadata.get("family"), "estimator", path, "the pipeline's estimator slot")
         inputs = {i.name: i.shape for i in self.session.get_inputs()}

@@ -10,7 +10,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import onnxruntime as ort
 
 from reasan.artifacts import onnx_session, session_metadata
 from reasan.errors import ReasanError
@@ -75,11 +74,8 @@ class OnnxPolicy(Policy):
     def __init__(self, path: Path, batch: int = 1, num_threads: int = 1):
         if not Path(path).is_file():
             raise ReasanError(f"ONNX model {str(path)!r} not found; export one with reasan-export RUN --out DIR")
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = num_threads
-        options.inter_op_num_threads = 1
         self.path = Path(path)
-        self.session = onnx_session(path, options)
+        self.session = onnx_session(path, num_threads)
         self.metadata = session_metadata(self.session)
         if not self.metadata:
             raise ReasanError(f"{str(path)!r} has no reasan metadata; export it with reasan-export")

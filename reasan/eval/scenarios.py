@@ -165,19 +165,21 @@ class ScenarioWorlds:
         from reasan.deploy.estimator import estimator_onnx
         from reasan.deploy.pipeline import POLICY_FILE, Pipeline
 
-        def onnx(path: Path | None, file: str | None) -> Path | None:
+        def onnx(path: Path | None, in_folder) -> Path | None:
+            """``path`` itself, or for a folder the file ``in_folder(folder)`` picks."""
             if path is None:
                 return None
             path = Path(path)
-            out = (path / file if file else estimator_onnx(path)) if path.is_dir() else path
+            out = in_folder(path) if path.is_dir() else path
             if out.suffix != ".onnx":
                 raise ReasanError(f"--onnx needs ONNX files; {str(path)!r} is not one (export it with reasan-export)")
             return out
 
         s = self.system
-        est = onnx(s.estimator, None) if self.cfg.rays == "estimator" else None
-        return Pipeline(loco=onnx(s.loco, POLICY_FILE), shield=onnx(s.shield, POLICY_FILE),
-                        nav=onnx(s.nav, POLICY_FILE) if s.top == "nav" else None, estimator=est)
+        policy = lambda folder: folder / POLICY_FILE  # noqa: E731
+        est = onnx(s.estimator, estimator_onnx) if self.cfg.rays == "estimator" else None
+        return Pipeline(loco=onnx(s.loco, policy), shield=onnx(s.shield, policy),
+                        nav=onnx(s.nav, policy) if s.top == "nav" else None, estimator=est)
 
     def _reset(self) -> None:
         n, sc = self.num_envs, self.scene
