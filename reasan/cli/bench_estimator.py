@@ -19,12 +19,12 @@ import torch
 
 from reasan.artifacts import ESTIMATOR_STEP_FILE, onnx_session, resolve_model_file, session_metadata
 from reasan.cli.bench_pipeline import PinnedCore, utc_now
-from reasan.deploy.estimator import episode_start_state
+from reasan.deploy.estimator import episode_start_state, run_step
 from reasan.deploy.model_check import check_family
 from reasan.errors import ReasanError
 from reasan.estimator.dataset import ShardDataset
 from reasan.estimator.loss import conservative_loss
-from reasan.interface import ESTIMATOR_INPUTS, ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, GRID_RANGE_M
+from reasan.interface import ESTIMATOR_INPUTS, GRID_RANGE_M
 
 
 def shard_folder(data: Path) -> Path:
@@ -85,9 +85,8 @@ class _Runner:
         if self.step is not None:
             if self.state is None:
                 self.state = episode_start_state(self.step, imu[:, -1])
-            feeds = dict(zip(ESTIMATOR_STEP_INPUTS, (grid[:, -1], imu[:, -1], self.state)))
             start = time.perf_counter()
-            _, self.state = self.step.run(list(ESTIMATOR_STEP_OUTPUTS), feeds)
+            _, self.state = run_step(self.step, grid[:, -1], imu[:, -1], self.state)
             self.step_ms.append((time.perf_counter() - start) * 1e3)
 
     def row(self, target: torch.Tensor) -> dict:

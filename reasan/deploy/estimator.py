@@ -28,15 +28,25 @@ def estimator_onnx(folder: Path) -> Path:
     return step if step.is_file() else folder / ESTIMATOR_FILE
 
 
-def episode_start_state(session: ort.InferenceSession, imu: np.ndarray) -> np.ndarray:
+STATE_INPUTS, STATE_OUTPUTS = ESTIMATOR_STEP_INPUTS[2:], ESTIMATOR_STEP_OUTPUTS[1:]
+
+
+def run_step(session: ort.InferenceSession, grid: np.ndarray, imu: np.ndarray,
+             state: list[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
+    """One tick of the step graph: grid (1, 30, 180) normalised, imu (1, 6), the state tensors in
+    reasan.interface order -> rays (1, 180) and the next state."""
+    rays, *state = session.run(list(ESTIMATOR_STEP_OUTPUTS), {"grid": grid, "imu": imu, **dict(zip(STATE_INPUTS, state))})
+    return rays, state
+
+
+def episode_start_state(session: ort.InferenceSession, imu: np.ndarray) -> list[np.ndarray]:
     """The step graph's state at an episode start (reasan.interface.ESTIMATOR_STEP_INPUTS): the padding frame's
-    encoding, from a run on a zero grid and the first IMU reading ``imu`` (1, 6), repeated over the history."""
-    state_shape = next(i.shape for i in session.get_inputs() if i.name == ESTIMATOR_STEP_INPUTS[2])
-    feeds = dict(zip(ESTIMATOR_STEP_INPUTS, (np.zeros((1, GRID_ELEVATION_BINS, NUM_RAYS), np.float32), imu,
-                                             np.zeros(state_shape, np.float32))))
-    _, frames = session.run(list(ESTIMATOR_STEP_OUTPUTS), feeds)
-    newest = np.take(frames, [-1], axis=ESTIMATOR_STATE_FRAME_AXIS)
-    return np.repeat(newest, HISTORY_FRAMES - 1, axis=ESTIMATOR_STATE_FRAME_AXIS)
+    encodings, from a run on a zero grid and the first IMU reading ``imu`` (1, 6), repeated over the history."""
+    shapes = {i.name: i.shape for i in session.get_inputs()}
+    zeros = [np.zeros(shapes[name], np.float32) for name in STATE_INPUTS]
+    _, state = run_step(session, np.zeros((1, GRID_ELEVATION_BINS, NUM_RAYS), np.float32), imu, zeros)
+    axis = ESTIMATOR_STATE_FRAME_AXIS
+    return [np.repeat(np.take(x, [-1], axis=axis), HISTORY_FRAMES - 1, axis=axis) for x in state]
 
 
 class OnnxEstimator:
@@ -57,13 +67,13 @@ class OnnxEstimator:
         frames = [] if self.streaming else [HISTORY_FRAMES]
         want_in = {"grid": [1, *frames, *GRID_SHAPE], "imu": [1, *frames, IMU_DIM]}
         want_out = {"rays": [1, NUM_RAYS]}
-        if self.streaming:
-            state = inputs[ESTIMATOR_STEP_INPUTS[2]]
-            if len(state) != 4 or not all(isinstance(d, int) for d in state):
-                raise ReasanError(f"estimator {str(path)!r}: state input {ESTIMATOR_STEP_INPUTS[2]!r} is {state}; it "
-                                  f"needs a static shape [1, {NUM_RAYS}, {HISTORY_FRAMES - 1}, channels]; re-export it")
-            want_in[ESTIMATOR_STEP_INPUTS[2]] = [1, NUM_RAYS, HISTORY_FRAMES - 1, state[3]]
-            want_out[ESTIMATOR_STEP_OUTPUTS[1]] = list(state)
+        if self.streaming:  # lidar (1, 180, 14, C) azimuth first, motion (1, 14, C)
+            for name, out, lead in zip(STATE_INPUTS, STATE_OUTPUTS, ([1, NUM_RAYS], [1])):
+                state = inputs[name]
+                if len(state) != len(lead) + 2 or not isinstance(state[-1], int):
+                    raise ReasanError(f"estimator {str(path)!r}: state input {name!r} is {state}; it needs a static shape "
+                                      f"{[*lead, HISTORY_FRAMES - 1, 'channels']}; re-export it")
+                want_in[name] = want_out[out] = [*lead, HISTORY_FRAMES - 1, state[-1]]
         for kind, got_all, want_all in (("input", inputs, want_in), ("output", outputs, want_out)):
             for name, shape in want_all.items():
                 got = got_all.get(name)
@@ -74,7 +84,7 @@ class OnnxEstimator:
             raise ReasanError(f"estimator {str(path)!r} expects its history {self.metadata['history_order']}; "
                               f"the pipeline feeds it oldest first")
         self.grid_scale_m = float(self.metadata.get("grid_scale_m", GRID_RANGE_M))
-        self.state: np.ndarray | None = None
+        self.state: list[np.ndarray] | None = None
         self.history = None if self.streaming else SensorHistory(1, self.grid_scale_m)
 
     def reset(self) -> None:
@@ -88,8 +98,7 @@ class OnnxEstimator:
         if self.streaming:
             if self.state is None:
                 self.state = episode_start_state(self.session, imu)
-            feeds = dict(zip(ESTIMATOR_STEP_INPUTS, (grid_m[None] / self.grid_scale_m, imu, self.state)))
-            rays, self.state = self.session.run(list(ESTIMATOR_STEP_OUTPUTS), feeds)
+            rays, self.state = run_step(self.session, grid_m[None] / self.grid_scale_m, imu, self.state)
         else:
             self.history.push(grid_m[None], imu)
             (rays,) = self.session.run(["rays"], {"grid": self.history.grid, "imu": self.history.imu})

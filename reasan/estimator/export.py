@@ -3,8 +3,8 @@
 
 * ``estimator.onnx``, the whole history: grid [1,15,30,180], imu [1,15,6] -> rays [1,180];
 * ``estimator_step.onnx``, one tick with the frame encodings kept as a state (reasan.estimator.streaming):
-  grid [1,30,180], imu [1,6], frames_in [1,180,14,32] -> rays [1,180], frames_out [1,180,14,32].
-  The deployed pipeline runs this one; it re-encodes one frame per tick instead of 15.
+  grid [1,30,180], imu [1,6], lidar_in [1,180,14,16], motion_in [1,14,16] -> rays [1,180], lidar_out,
+  motion_out. The deployed pipeline runs this one; it encodes one frame per tick instead of 15.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import torch.nn as nn
 from reasan.artifacts import ESTIMATOR_STEP_FILE, KIND_FILES, METADATA_KEY
 from reasan.deploy.model_folder import check_replaceable, publish, staging_folder
 from reasan.errors import ReasanError
-from reasan.deploy.estimator import episode_start_state
+from reasan.deploy.estimator import episode_start_state, run_step
 from reasan.deploy.history import SensorHistory
 from reasan.estimator import streaming
 from reasan.estimator.model import build_estimator
@@ -55,10 +55,11 @@ def estimator_metadata(variant: str, epochs: int, val_loss: float) -> dict:
 
 def step_metadata(metadata: dict) -> dict:
     """The full graph's metadata plus what a runtime needs to carry the step graph's state."""
-    return {**metadata, "graph": "step", "state_input": ESTIMATOR_STEP_INPUTS[2], "state_output": ESTIMATOR_STEP_OUTPUTS[1],
-            "state_shape": [1, *streaming.STATE_SHAPE], "state_frame_axis": ESTIMATOR_STATE_FRAME_AXIS,
-            "episode_start": "run once on a zero grid and the first IMU reading; repeat the newest frame of "
-                             "frames_out along state_frame_axis as frames_in; then run the tick"}
+    return {**metadata, "graph": "step", "state_inputs": list(ESTIMATOR_STEP_INPUTS[2:]),
+            "state_outputs": list(ESTIMATOR_STEP_OUTPUTS[1:]), "state_shapes": [[1, *s] for s in streaming.STATE_SHAPES],
+            "state_frame_axis": ESTIMATOR_STATE_FRAME_AXIS,
+            "episode_start": "run once on a zero grid and the first IMU reading from a zero state; repeat the newest "
+                             "frame of each state output along state_frame_axis as the state; then run the tick"}
 
 
 def _dummy_inputs(rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -88,7 +89,8 @@ def export_onnx(model: nn.Module, path: Path, metadata: dict) -> None:
 def export_step_onnx(model: nn.Module, path: Path, metadata: dict) -> None:
     """Write ``model`` (eval mode, CPU) as the one-tick streaming graph (reasan.estimator.streaming)."""
     step = streaming.StreamingEstimator(model.eval().cpu())
-    inputs = (torch.rand(1, GRID_ELEVATION_BINS, NUM_RAYS), torch.randn(1, IMU_DIM), torch.rand(1, *streaming.STATE_SHAPE))
+    inputs = (torch.rand(1, GRID_ELEVATION_BINS, NUM_RAYS), torch.randn(1, IMU_DIM),
+              *(torch.rand(1, *shape) for shape in streaming.STATE_SHAPES))
     _write_onnx(step, inputs, path, ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, step_metadata(metadata))
 
 
@@ -123,8 +125,7 @@ def step_parity(model: nn.Module, step_path: Path, ticks: int = PARITY_TICKS, se
             history.push(grid_m, imu)
             expected = model(torch.from_numpy(history.grid), torch.from_numpy(history.imu)).numpy()
             state = episode_start_state(session, imu) if state is None else state
-            got, state = session.run(list(ESTIMATOR_STEP_OUTPUTS), dict(zip(ESTIMATOR_STEP_INPUTS, (
-                grid_m / history.grid_scale_m, imu, state))))
+            got, state = run_step(session, grid_m / history.grid_scale_m, imu, state)
             worst = max(worst, float(np.abs(expected - got).max()))
     return worst
 

@@ -192,20 +192,21 @@ def test_pipeline_runs_the_one_tick_estimator_graph_like_the_full_one(stack, fas
 
 def test_estimator_graph_with_wrong_state_is_refused(tmp_path):
     class Step(nn.Module):
-        def forward(self, grid, imu, frames_in):
-            return grid.sum(1) + imu.sum(), frames_in
+        def forward(self, grid, imu, lidar_in, motion_in):
+            return grid.sum(1) + imu.sum(), lidar_in, motion_in
 
     path = tmp_path / "estimator_step.onnx"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        torch.onnx.export(Step(), (torch.zeros(1, 30, 180), torch.zeros(1, 6), torch.zeros(1, 180, 9, 32)),
-                          str(path), input_names=["grid", "imu", "frames_in"], output_names=["rays", "frames_out"],
+        torch.onnx.export(Step(), (torch.zeros(1, 30, 180), torch.zeros(1, 6), torch.zeros(1, 180, 9, 16),
+                                   torch.zeros(1, 14, 16)), str(path), input_names=["grid", "imu", "lidar_in", "motion_in"],
+                          output_names=["rays", "lidar_out", "motion_out"],
                           opset_version=17, dynamo=False)
     proto = onnx.load(str(path))
     entry = proto.metadata_props.add()
     entry.key, entry.value = METADATA_KEY, json.dumps({"family": "estimator"})
     onnx.save(proto, str(path))
-    with pytest.raises(ReasanError, match=r"input 'frames_in' is \[1, 180, 9, 32\]; expected \[1, 180, 14, 32\]"):
+    with pytest.raises(ReasanError, match=r"input 'lidar_in' is \[1, 180, 9, 16\]; expected \[1, 180, 14, 16\]"):
         from reasan.deploy.estimator import OnnxEstimator
 
         OnnxEstimator(path, 1)

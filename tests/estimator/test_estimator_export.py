@@ -64,11 +64,11 @@ def test_step_graph_carries_the_frame_encodings(checkpoint, tmp_path):
     export_estimator(path, tmp_path)
     proto = onnx.load(str(tmp_path / "estimator_step.onnx"))
     shapes = {v.name: [d.dim_value for d in v.type.tensor_type.shape.dim] for v in (*proto.graph.input, *proto.graph.output)}
-    assert shapes == {"grid": [1, 30, 180], "imu": [1, 6], "frames_in": [1, 180, 14, 32],
-                      "rays": [1, 180], "frames_out": [1, 180, 14, 32]}
+    assert shapes == {"grid": [1, 30, 180], "imu": [1, 6], "lidar_in": [1, 180, 14, 16], "motion_in": [1, 14, 16],
+                      "rays": [1, 180], "lidar_out": [1, 180, 14, 16], "motion_out": [1, 14, 16]}
     meta = json.loads({p.key: p.value for p in proto.metadata_props}["reasan"])
-    assert meta["graph"] == "step" and meta["variant"] == variant and meta["state_shape"] == [1, 180, 14, 32]
-    assert meta["state_frame_axis"] == 2
+    assert meta["graph"] == "step" and meta["variant"] == variant
+    assert meta["state_shapes"] == [[1, 180, 14, 16], [1, 14, 16]] and meta["state_frame_axis"] == -2
     # fed tick by tick from the documented episode start, it gives the full network's rays on the padded history
     session = ort.InferenceSession(str(tmp_path / "estimator_step.onnx"))
     rng = np.random.default_rng(2)
@@ -76,12 +76,13 @@ def test_step_graph_carries_the_frame_encodings(checkpoint, tmp_path):
     for tick in range(17):
         grids.append(rng.uniform(0, 1, (30, 180)).astype(np.float32))
         imus.append(rng.standard_normal(6).astype(np.float32))
-        if state is None:  # a zero grid and the first IMU reading; its newest frame repeated
-            _, frames = session.run(["rays", "frames_out"], {"grid": np.zeros((1, 30, 180), np.float32),
-                                                             "imu": imus[0][None], "frames_in": np.zeros((1, 180, 14, 32), np.float32)})
-            state = np.repeat(frames[:, :, -1:], 14, axis=2)
-        rays, state = session.run(["rays", "frames_out"], {"grid": grids[-1][None], "imu": imus[-1][None],
-                                                           "frames_in": state})
+        if state is None:  # a zero grid and the first IMU reading from a zero state; the newest frames repeated
+            _, lidar, motion = session.run(["rays", "lidar_out", "motion_out"], {
+                "grid": np.zeros((1, 30, 180), np.float32), "imu": imus[0][None],
+                "lidar_in": np.zeros((1, 180, 14, 16), np.float32), "motion_in": np.zeros((1, 14, 16), np.float32)})
+            state = np.repeat(lidar[:, :, -1:], 14, axis=2), np.repeat(motion[:, -1:], 14, axis=1)
+        rays, *state = session.run(["rays", "lidar_out", "motion_out"], {
+            "grid": grids[-1][None], "imu": imus[-1][None], "lidar_in": state[0], "motion_in": state[1]})
         pad = max(15 - len(grids), 0)
         grid = np.stack([np.zeros((30, 180), np.float32)] * pad + grids[-15:])[None]
         imu = np.stack([imus[0]] * pad + imus[-15:])[None]

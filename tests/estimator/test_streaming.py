@@ -8,7 +8,7 @@ import torch
 from reasan.deploy.history import SensorHistory
 from reasan.errors import ReasanError
 from reasan.estimator.model import ESTIMATORS, RayEstimator, build_estimator
-from reasan.estimator.streaming import STATE_SHAPE, StreamingEstimator
+from reasan.estimator.streaming import STATE_SHAPES, StreamingEstimator
 
 
 def trained_like(variant: str) -> torch.nn.Module:
@@ -20,10 +20,11 @@ def trained_like(variant: str) -> torch.nn.Module:
     return model.eval()
 
 
-def episode_start(step: StreamingEstimator, imu: torch.Tensor) -> torch.Tensor:
-    """The padding frame's encoding (a zero grid, the first IMU reading) repeated over the history."""
-    _, frames = step(torch.zeros(imu.shape[0], 30, 180), imu, torch.zeros(imu.shape[0], *STATE_SHAPE))
-    return frames[:, :, -1:].expand(-1, -1, STATE_SHAPE[1], -1).clone()
+def episode_start(step: StreamingEstimator, imu: torch.Tensor) -> list[torch.Tensor]:
+    """The padding frame's encodings (a zero grid, the first IMU reading) repeated over the history."""
+    zeros = [torch.zeros(imu.shape[0], *shape) for shape in STATE_SHAPES]
+    _, *state = step(torch.zeros(imu.shape[0], 30, 180), imu, *zeros)
+    return [x[..., -1:, :].repeat_interleave(14, dim=-2) for x in state]
 
 
 @pytest.mark.parametrize("variant", sorted(ESTIMATORS))
@@ -43,10 +44,23 @@ def test_step_matches_the_full_network_over_episodes(variant):
             full = model(torch.from_numpy(history.grid), torch.from_numpy(history.imu))
             if tick in (0, 17):
                 state = episode_start(step, imu)
-            rays, state = step(torch.from_numpy(grid_m / 3.0), imu, state)
-            assert rays.shape == (2, 180) and state.shape == (2, *STATE_SHAPE)
+            rays, *state = step(torch.from_numpy(grid_m / 3.0), imu, *state)
+            assert rays.shape == (2, 180) and [x.shape for x in state] == [(2, *shape) for shape in STATE_SHAPES]
             worst = max(worst, float((full - rays).abs().max()))
     assert worst <= 1e-5
+
+
+def test_rewritten_tick_gives_the_main_networks_rays():
+    """The main network's tick runs on its own weights, rewritten (split token projection, folded temporal
+    encoding, 2-D Transformer layers): the rays agree with from_azimuth_major on the same frames."""
+    model = trained_like("fast")
+    step = StreamingEstimator(model)
+    assert step.project is not None
+    torch.manual_seed(3)
+    lidar, motion = torch.rand(2, 180, 15, 16), torch.randn(2, 15, 16)
+    frames = torch.cat([lidar, motion[:, None].expand(-1, 180, -1, -1)], dim=3)  # (B, 180, 15, 32)
+    with torch.no_grad():
+        assert (step._rays(lidar, motion) - model.from_azimuth_major(frames)).abs().max() <= 1e-5
 
 
 def test_patches_must_divide_the_rays():
