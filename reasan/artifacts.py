@@ -49,6 +49,9 @@ def onnx_metadata(path: str | Path) -> dict:
 FORMS = ("onnx", "torch", "any")
 KIND_FILES = {"policy": ("policy.onnx", "policy.pt"), "estimator": ("estimator.onnx", "estimator.pt")}
 """Exported folder contents per kind: (ONNX file, torch weights)."""
+POLICY_FILE = KIND_FILES["policy"][0]
+POLICY_INT8_FILE = "policy_int8.onnx"
+"""A policy's int8 copy, exported beside policy.onnx (reasan.policies.quantize); the pipeline's default."""
 ESTIMATOR_STEP_FILE = "estimator_step.onnx"
 """The estimator's one-tick graph, exported beside estimator.onnx (reasan.interface.ESTIMATOR_STEP_INPUTS)."""
 _CKPT = re.compile(r"model_(\d+)\.pt")

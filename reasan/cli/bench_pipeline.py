@@ -70,27 +70,40 @@ def random_estimator_onnx(path: Path, variant: str = "fast") -> Path:
     return path
 
 
-def _pipeline_models(models_dir: Path, tmp: Path) -> tuple[dict[str, Path], dict[str, str]]:
-    """Each module's ONNX: the one in models_dir where it exists, else a random-weight one in tmp."""
-    from reasan.artifacts import ESTIMATOR_STEP_FILE
+def _pipeline_models(models_dir: Path, tmp: Path) -> tuple[dict[str, dict[str, Path]], dict[str, str]]:
+    """Each policy's ONNX per precision and the estimator's: the ones in models_dir where the module exists, else
+    random-weight ones in tmp (an int8 copy quantised from the float stand-in)."""
+    from reasan.artifacts import ESTIMATOR_STEP_FILE, POLICY_FILE
     from reasan.deploy.estimator import estimator_onnx
-    from reasan.deploy.pipeline import POLICY_FILE
+    from reasan.deploy.pipeline import PRECISIONS, _how_to_get
 
-    paths, sources = {}, {}
+    paths = {precision: {} for precision in PRECISIONS}
+    sources = {}
     for module in ("loco", "shield", "nav"):
-        shipped = models_dir / module / POLICY_FILE
-        if shipped.is_file():
-            paths[module], sources[module] = shipped, str(shipped)
+        folder = models_dir / module
+        if (folder / POLICY_FILE).is_file():
+            for precision, name in PRECISIONS.items():
+                if not (folder / name).is_file():
+                    raise ReasanError(_how_to_get(module, folder / name))
+                paths[precision][module] = folder / name
+            sources[module] = str(folder / PRECISIONS["int8"])
             continue
-        lower = {f"{m}_model": str(paths[m].parent) for m in ("loco", "shield") if m in paths and m != module}
-        paths[module] = random_policy_onnx(module, tmp / module / POLICY_FILE, lower)
+        from reasan.policies.quantize import add_int8
+
+        lower = {f"{m}_model": str(paths["float"][m].parent) for m in ("loco", "shield") if m in paths["float"]}
+        random_policy_onnx(module, tmp / module / POLICY_FILE, lower)
+        add_int8(tmp / module)
+        for precision, name in PRECISIONS.items():
+            paths[precision][module] = tmp / module / name
         sources[module] = "random weights (temp)"
     shipped = estimator_onnx(models_dir / "estimator")
     if shipped.is_file():
-        paths["estimator"], sources["estimator"] = shipped, str(shipped)
+        estimator, sources["estimator"] = shipped, str(shipped)
     else:
-        paths["estimator"] = random_estimator_onnx(tmp / "estimator" / ESTIMATOR_STEP_FILE)
+        estimator = random_estimator_onnx(tmp / "estimator" / ESTIMATOR_STEP_FILE)
         sources["estimator"] = "random weights (temp)"
+    for precision in paths:
+        paths[precision]["estimator"] = estimator
     return paths, sources
 
 
@@ -133,7 +146,8 @@ class PinnedCore:
 
 
 def bench_pipeline(models_dir: Path, ticks: int, warmup: int, cpu: int | None) -> dict:
-    """ms per 50 Hz tick of each module and of four chains, ONNX Runtime with one thread, pinned to one core."""
+    """ms per 50 Hz tick of each module and of four chains with the int8 policies (the pipeline's default), and of
+    the full chain with the float ones; ONNX Runtime with one thread, pinned to one core."""
     import numpy as np
     import onnxruntime as ort
 
@@ -145,14 +159,16 @@ def bench_pipeline(models_dir: Path, ticks: int, warmup: int, cpu: int | None) -
                        joint_pos=rng.normal(0, 0.3, 12), joint_vel=rng.normal(0, 2, 12), rays=rng.uniform(0, 1, 180),
                        lidar_grid=rng.uniform(0, 3, (30, 180)), goal=rng.normal(0, 4, 2), command=rng.uniform(-1, 1, 3))
                for _ in range(16)]
+    full = ("loco", "shield", "nav", "estimator")
     with tempfile.TemporaryDirectory() as tmp:
         paths, sources = _pipeline_models(Path(models_dir), Path(tmp))
+        int8, fp32 = paths["int8"], paths["float"]
         chains = {
-            "loco": dict(loco=paths["loco"]),
-            "shield+loco (GT rays)": dict(loco=paths["loco"], shield=paths["shield"]),
-            "nav+shield+loco (GT rays)": dict(loco=paths["loco"], shield=paths["shield"], nav=paths["nav"]),
-            "estimator+nav+shield+loco": dict(loco=paths["loco"], shield=paths["shield"], nav=paths["nav"],
-                                              estimator=paths["estimator"]),
+            "loco": {m: int8[m] for m in ("loco",)},
+            "shield+loco (GT rays)": {m: int8[m] for m in ("loco", "shield")},
+            "nav+shield+loco (GT rays)": {m: int8[m] for m in ("loco", "shield", "nav")},
+            "estimator+nav+shield+loco": {m: int8[m] for m in full},
+            "estimator+nav+shield+loco, float policies": {m: fp32[m] for m in full},
         }
         with pin:
             results, module_ms = {}, {}
@@ -168,12 +184,14 @@ def bench_pipeline(models_dir: Path, ticks: int, warmup: int, cpu: int | None) -
                     for m, ms in out.timings_ms.items():
                         per_module.setdefault(m, []).append(ms)
                 results[name] = total
-                module_ms = per_module  # the last chain runs every module
+                module_ms.setdefault(name, per_module)
     stats = lambda xs: {"median_ms": float(np.median(xs)), "p99_ms": float(np.percentile(xs, 99))}  # noqa: E731
     return {
         "date": utc_now(), "cpu": pin.label, "onnxruntime": ort.__version__, "intra_op_threads": 1, "ticks": ticks,
         "warmup": warmup,
-        "modules": {m: {"model": sources[m], **stats(module_ms[m])} for m in ("estimator", "nav", "shield", "loco")},
+        "modules": {m: {"model": sources[m], **stats(module_ms["estimator+nav+shield+loco"][m])}
+                    for m in ("estimator", "nav", "shield", "loco")},
+        "float_modules": {m: stats(module_ms["estimator+nav+shield+loco, float policies"][m]) for m in ("nav", "shield", "loco")},
         "chains": {name: stats(xs) for name, xs in results.items()},
     }
 
@@ -184,7 +202,9 @@ def print_pipeline(r: dict) -> None:
     print(f"{'module / chain':<32} {'median ms':>10} {'p99 ms':>8}  model")
     for m, s in r["modules"].items():
         print(f"{m:<32} {s['median_ms']:>10.3f} {s['p99_ms']:>8.3f}  {s['model']}")
+    for m, s in r["float_modules"].items():
+        print(f"{m + ', float':<32} {s['median_ms']:>10.3f} {s['p99_ms']:>8.3f}")
     for name, s in r["chains"].items():
         print(f"{'chain ' + name:<32} {s['median_ms']:>10.3f} {s['p99_ms']:>8.3f}")
-    print("module rows: the module's inference inside the full chain; chain rows: a whole tick "
-          "(observation building, checks and every module)")
+    print("module rows: the module's inference inside the full chain (int8 policies, the pipeline's default; ', float': "
+          "in the float chain); chain rows: a whole tick (observation building, checks and every module)")

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reasan.artifacts import KIND_FILES, sha256_file
+from reasan.artifacts import POLICY_FILE, POLICY_INT8_FILE, sha256_file
 from reasan.deploy.estimator import ESTIMATOR_FILE, OnnxEstimator, estimator_onnx
 from reasan.deploy.model_check import check_family, check_ray_count
 from reasan.deploy.policy import OnnxPolicy, all_finite
@@ -35,7 +35,8 @@ MODULES = ("estimator", "nav", "shield", "loco")
 CHAINS = (("loco",), ("shield", "loco"), ("nav", "shield", "loco"))
 """The policy chains a pipeline can run (the estimator may precede the last two)."""
 RAY_SOURCES = ("gt", "estimator")
-POLICY_FILE = KIND_FILES["policy"][0]
+PRECISIONS = {"int8": POLICY_INT8_FILE, "float": POLICY_FILE}
+"""Policy graph per precision; int8 is the default (reasan.policies.quantize)."""
 
 
 _DEFAULT_PROPRIO = {"shield": SHIELD_PROPRIO_LAYOUT, "nav": NAV_PROPRIO_LAYOUT}
@@ -111,6 +112,9 @@ def _how_to_get(module: str, path: Path) -> str:
     folder = path.parent
     if module == "estimator":
         how = f"train it with `reasan-train estimator` (writes {folder}/{ESTIMATOR_FILE})"
+    elif path.name == POLICY_INT8_FILE and (folder / POLICY_FILE).is_file():
+        return (f"pipeline module {module!r}: {str(path)!r} not found (an export older than the int8 graphs); add it "
+                f"with `reasan-export --quantize {folder}`, or run the float graph (precision='float', --precision float)")
     else:
         how = f"train it with `reasan-train {module}` and run `reasan-export RUN --out {folder}`"
     return (f"pipeline module {module!r}: {str(path)!r} not found; {how}, or copy {folder.name}/ from the "
@@ -193,9 +197,9 @@ class Pipeline:
     # -- construction --------------------------------------------------------------------------------
     @classmethod
     def from_models_dir(cls, models_dir: Path, modules=("nav", "shield", "loco"), rays: str = "gt",
-                        num_threads: int = 1) -> "Pipeline":
-        """models/<module>/policy.onnx for each of ``modules`` (a chain of CHAINS, any order);
-        ``rays="estimator"`` adds models/estimator/ (its one-tick graph: estimator_onnx)."""
+                        num_threads: int = 1, precision: str = "int8") -> "Pipeline":
+        """models/<module>/policy_int8.onnx (``precision="float"``: policy.onnx) for each of ``modules`` (a chain of
+        CHAINS, any order); ``rays="estimator"`` adds models/estimator/ (its one-tick graph: estimator_onnx)."""
         models_dir = Path(models_dir)
         chosen = tuple(m for m in MODULES if m in set(modules))
         unknown = sorted(set(modules) - set(MODULES))
@@ -206,11 +210,13 @@ class Pipeline:
         if chosen not in CHAINS:
             raise ReasanError(f"modules {'+'.join(chosen)} do not form a chain; choose one of "
                               f"{', '.join('+'.join(c) for c in CHAINS)}")
+        if precision not in PRECISIONS:
+            raise ReasanError(f"precision={precision!r}; choose {' or '.join(map(repr, PRECISIONS))}")
         if rays not in RAY_SOURCES:
             raise ReasanError(f"rays={rays!r}; choose 'gt' (Sensors.rays) or 'estimator' (Sensors.lidar_grid)")
         if rays == "estimator" and chosen == ("loco",):
             raise ReasanError("rays='estimator' needs a shield: the loco policy does not see rays")
-        paths = {m: models_dir / m / POLICY_FILE for m in chosen}
+        paths = {m: models_dir / m / PRECISIONS[precision] for m in chosen}
         if rays == "estimator":
             paths["estimator"] = estimator_onnx(models_dir / "estimator")
         return cls(num_threads=num_threads, **paths)
@@ -273,7 +279,7 @@ class Pipeline:
         self._sha = {m: sha256_file(self.paths[m]) for m in self.policies}
         hashes = {}
         for module, sha in self._sha.items():
-            shas = {sha}
+            shas = {sha, self.policies[module].metadata.get("quantized_from_sha256")}  # an int8 copy stands for its float graph
             sibling = self.paths[module].with_name("policy.pt")
             if sibling.is_file():  # a module trained against the exported weights records policy.pt's hash
                 shas.add(sha256_file(sibling))

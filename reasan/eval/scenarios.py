@@ -163,7 +163,8 @@ class ScenarioWorlds:
 
     def _pipeline(self):
         from reasan.deploy.estimator import estimator_onnx
-        from reasan.deploy.pipeline import POLICY_FILE, Pipeline
+        from reasan.artifacts import POLICY_FILE
+        from reasan.deploy.pipeline import Pipeline
 
         def onnx(path: Path | None, in_folder) -> Path | None:
             """``path`` itself, or for a folder the file ``in_folder(folder)`` picks."""

@@ -1,5 +1,5 @@
 """Export a trained actor to ONNX with metadata, parity-checked: loco (obs, h_in, c_in -> actions, h_out,
-c_out), shield and nav (proprio_obs, ray_obs, h_in, c_in -> actions, h_out, c_out)."""
+c_out), shield and nav (proprio_obs, ray_obs, h_in, c_in -> actions, h_out, c_out); plus its int8 copy."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from reasan.artifacts import METADATA_KEY
 from reasan.deploy.metadata import ROBOT_METADATA
 from reasan.deploy.model_folder import check_replaceable, publish, staging_folder
 from reasan.interface import STATE_INPUTS
+from reasan.policies.quantize import add_int8
 from reasan.policies.runners import build_actor
 from reasan.errors import ReasanError
 from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
@@ -64,8 +65,8 @@ def rollout_parity(actor, onnx_path: Path, steps: int = 50, batch: int = 4, seed
 
 
 def export_run(run: Path, out_dir: Path, force: bool = False) -> dict:
-    """Export a run's latest (or given) checkpoint to ``out_dir``: policy.onnx, policy.pt (actor weights
-    without optimizer state) and export.json, written beside it, parity-checked and then swapped in whole
+    """Export a run's latest (or given) checkpoint to ``out_dir``: policy.onnx, its int8 copy policy_int8.onnx
+    (reasan.policies.quantize), policy.pt (actor weights without optimizer state) and export.json, written beside it, parity-checked and then swapped in whole
     (reasan.deploy.model_folder); raise if ONNX and torch disagree. The summary lists the files
     ``replaced`` and ``dropped`` (those of the old folder that described the old model)."""
     ckpt_path = latest_checkpoint(run)
@@ -96,9 +97,11 @@ def export_run(run: Path, out_dir: Path, force: bool = False) -> dict:
         if error > PARITY_TOLERANCE:
             raise ReasanError(f"ONNX and torch differ by {error:.2e} > {PARITY_TOLERANCE:g} over a 50-step rollout; "
                               f"export rejected, {str(out_dir)!r} left as it was")
+        int8_error = add_int8(staged)
         weights = {"actor_state_dict": actor.state_dict(), "iter": int(ckpt["iter"]),
                    "infos": {k: v for k, v in infos.items() if k != "env_state"}}
         torch.save(weights, staged / "policy.pt")
-        return publish(staged, out_dir, {"checkpoint": str(ckpt_path), "parity_max_abs_error": error, **metadata})
+        return publish(staged, out_dir, {"checkpoint": str(ckpt_path), "parity_max_abs_error": error,
+                                         "int8_relative_error": int8_error, **metadata})
     finally:
         shutil.rmtree(staged, ignore_errors=True)

@@ -90,7 +90,7 @@ def loco_obs(s: Sensors, command: torch.Tensor, prev: torch.Tensor) -> torch.Ten
 def test_shield_loco_pipeline_matches_torch_policies(stack):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a consistent stack: no lineage warning
-        pipe = Pipeline.from_models_dir(stack["models"], modules=("shield", "loco"))
+        pipe = Pipeline.from_models_dir(stack["models"], modules=("shield", "loco"), precision="float")
     assert pipe.modules == ("shield", "loco")
     shield, loco = TorchPolicy(stack["ckpts"]["shield"]), TorchPolicy(stack["ckpts"]["loco"])
     rng = np.random.default_rng(0)
@@ -124,7 +124,7 @@ def test_shield_loco_pipeline_matches_torch_policies(stack):
 def test_full_chain_with_estimator_matches_torch(stack):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        pipe = Pipeline.from_models_dir(stack["models"], rays="estimator")
+        pipe = Pipeline.from_models_dir(stack["models"], rays="estimator", precision="float")
     assert pipe.modules == ("estimator", "nav", "shield", "loco")
     nav = TorchPolicy(stack["ckpts"]["nav"])
     estimator = stack["estimator"]
@@ -147,6 +147,33 @@ def test_full_chain_with_estimator_matches_torch(stack):
         assert out.shield_command is not None and out.joint_targets.shape == (12,)
     assert worst <= 1e-4  # the estimator sums 15 x 30 x 180 products
     assert set(out.timings_ms) == {"estimator", "nav", "shield", "loco"}
+
+
+def test_int8_policies_are_the_default_and_follow_the_float_ones(stack, tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # each int8 copy stands for the float graph its upper module was trained on
+        pipes = [Pipeline.from_models_dir(stack["models"], precision=p) for p in ("int8", "float")]
+        assert pipes[0].paths == Pipeline.from_models_dir(stack["models"]).paths
+    assert {m: p.name for m, p in pipes[0].paths.items()} == {m: "policy_int8.onnx" for m in ("nav", "shield", "loco")}
+    rng = np.random.default_rng(6)
+    worst, largest = {}, {}
+    for _ in range(30):
+        s = random_sensors(rng, rays=rng.uniform(0, 1, 180), goal=rng.normal(0, 3, 2))
+        int8, fp32 = (pipe.tick(s) for pipe in pipes)
+        for k in ("nav_command", "shield_command", "loco_action"):
+            worst[k] = max(worst.get(k, 0.0), float(np.abs(getattr(int8, k) - getattr(fp32, k)).max()))
+            largest[k] = max(largest.get(k, 0.0), float(np.abs(getattr(fp32, k)).max()))
+    # these tiny random-weight policies on random sensors drift 5-6 % of each output's range through the chain (the
+    # shipped ones about 1 %, docs/performance.md); a broken quantisation is off by the whole range
+    assert all(0.0 < worst[k] <= 0.1 * largest[k] for k in worst)
+    with pytest.raises(ReasanError, match="precision='fp16'; choose 'int8' or 'float'"):
+        Pipeline.from_models_dir(stack["models"], precision="fp16")
+    old = tmp_path / "models" / "loco"
+    old.mkdir(parents=True)
+    (old / "policy.onnx").write_bytes((stack["models"] / "loco" / "policy.onnx").read_bytes())
+    with pytest.raises(ReasanError, match=r"an export older than the int8 graphs\); add it with `reasan-export "
+                                          r"--quantize .*loco`, or run the float graph"):
+        Pipeline.from_models_dir(tmp_path / "models", modules=("loco",))
 
 
 @pytest.fixture(scope="module")
@@ -275,7 +302,7 @@ def test_wrong_ray_size_raises(stack):
 
 def test_export_run_of_a_shield_checkpoint(stack):
     out = stack["models"] / "shield"
-    assert {p.name for p in out.iterdir()} == {"policy.onnx", "policy.pt", "export.json"}
+    assert {p.name for p in out.iterdir()} == {"policy.onnx", "policy_int8.onnx", "policy.pt", "export.json"}
     session = ort.InferenceSession(str(out / "policy.onnx"), providers=["CPUExecutionProvider"])
     assert [i.name for i in session.get_inputs()] == ["proprio_obs", "ray_obs", "h_in", "c_in"]
     assert [o.name for o in session.get_outputs()] == ["actions", "h_out", "c_out"]
@@ -325,12 +352,13 @@ def test_bench_pipeline_smoke(stack, tmp_path, capsys):
         main(["pipeline", "--models-dir", str(tmp_path / "models"), "--ticks", "2", "--warmup", "1",
               "--out", str(tmp_path / "bench.json")])
     text = capsys.readouterr().out
-    assert "chain estimator+nav+shield+loco" in text and str(tmp_path / "models" / "loco" / "policy.onnx") in text
+    assert "chain estimator+nav+shield+loco" in text and str(tmp_path / "models" / "loco" / "policy_int8.onnx") in text
     result = json.loads((tmp_path / "bench.json").read_text())
     assert {m: r["model"] for m, r in result["modules"].items()} == {
         "estimator": "random weights (temp)", "nav": "random weights (temp)", "shield": "random weights (temp)",
-        "loco": str(tmp_path / "models" / "loco" / "policy.onnx")}
-    assert len(result["chains"]) == 4 and all(r["median_ms"] > 0 for r in result["modules"].values())
+        "loco": str(tmp_path / "models" / "loco" / "policy_int8.onnx")}
+    assert len(result["chains"]) == 5 and "estimator+nav+shield+loco, float policies" in result["chains"]
+    assert all(r["median_ms"] > 0 for r in (*result["modules"].values(), *result["float_modules"].values()))
 
 
 def _without(src, dst, field):

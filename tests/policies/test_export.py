@@ -28,7 +28,7 @@ def onnx_metadata(path) -> dict:
 
 
 def test_export_outputs_and_parity(exported, checkpoint_path):
-    assert {p.name for p in exported.iterdir()} == {"policy.onnx", "policy.pt", "export.json"}
+    assert {p.name for p in exported.iterdir()} == {"policy.onnx", "policy_int8.onnx", "policy.pt", "export.json"}
     summary = json.loads((exported / "export.json").read_text())
     assert 0.0 <= summary["parity_max_abs_error"] <= 1e-5
     assert summary["checkpoint"] == str(checkpoint_path)
@@ -75,16 +75,20 @@ def test_onnx_and_torch_policies_agree_on_env_rollout(exported, trained_run, mak
     pt_policy = load_policy(exported / "policy.pt", batch=2)
     assert isinstance(onnx_policy, OnnxPolicy)
     assert isinstance(torch_policy, TorchPolicy) and isinstance(pt_policy, TorchPolicy)
+    int8_policy = load_policy(exported / "policy_int8.onnx", batch=2)
     obs = env.get_observations()
-    worst = 0.0
+    worst = worst_int8 = 0.0
     for _ in range(50):
         a_onnx = onnx_policy.act(obs["actor"])
         a_torch = torch_policy.act(obs["actor"])
         a_pt = pt_policy.act(obs["actor"])
+        a_int8 = int8_policy.act(obs["actor"])
         assert a_onnx.shape == (2, 12)
         worst = max(worst, float((a_onnx - a_torch).abs().max()), float((a_pt - a_torch).abs().max()))
+        worst_int8 = max(worst_int8, float((a_int8 - a_torch).abs().max()))
         obs, _, _, _ = env.step(a_onnx)
     assert worst <= 1e-5
+    assert 0.0 < worst_int8 <= 0.05  # int8 weights: close on the task's own observations, not equal
     np.testing.assert_allclose(onnx_policy.h, torch_policy.h.numpy(), atol=1e-5)
 
 
