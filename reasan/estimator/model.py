@@ -224,13 +224,16 @@ ESTIMATORS: dict[str, Callable[[], nn.Module]] = {
     "main": RayEstimator, "gru": GRUEstimator, "convgru": ConvGRUEstimator, "agg": RayEstimator,
     "fast": functools.partial(RayEstimator, d_model=64, layers=2, ff_dim=128, unet_width=24, azimuth_patch=3,
                               attention_dropout=0.0),
+    "lite": functools.partial(RayEstimator, d_model=64, layers=1, ff_dim=128, unet_width=16, azimuth_patch=3,
+                              attention_dropout=0.0),
 }
 """Variant name -> network. ``agg`` shares the main network and differs only in its training loss. ``fast`` is
 the main network cut down for one CPU core of the robot: narrower (d_model 64, 2 layers, U-Net width 24) and
 with one token per 6 degrees (``azimuth_patch=3``; each token outputs its 3 rays), so that attention and the
 U-Net work on 60 positions instead of 180; docs/performance.md has its latency and accuracy. It trains without
 attention-weight dropout: drawing that (B, heads, T, T) mask was 38 % of a CPU training step, and without it
-attention runs as one fused kernel; inference is unchanged."""
+attention runs as one fused kernel; inference is unchanged. ``lite`` is ``fast`` with one Transformer layer and
+U-Net width 16 (0.23 M weights), for the 3 ms budget of the whole chain on one core."""
 
 
 def build_estimator(variant: str) -> nn.Module:

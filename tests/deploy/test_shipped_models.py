@@ -28,6 +28,19 @@ def test_shipped_onnx_matches_weights_and_has_card(model_dir):
     assert card["iterations"] == weights["iter"] + 1
 
 
+@pytest.mark.skipif(not SHIPPED, reason="no shipped models yet")
+@pytest.mark.parametrize("model_dir", SHIPPED, ids=lambda p: p.name)
+def test_shipped_int8_copy_is_of_this_float_graph(model_dir):
+    """The pipeline's default graph: quantised from the policy.onnx beside it, close to it, and on the card."""
+    from reasan.artifacts import POLICY_INT8_FILE, onnx_metadata, sha256_file
+    from reasan.policies.quantize import INT8_TOLERANCE, int8_rollout_error
+
+    int8 = model_dir / POLICY_INT8_FILE
+    assert onnx_metadata(int8)["quantized_from_sha256"] == sha256_file(model_dir / "policy.onnx")
+    assert int8_rollout_error(model_dir / "policy.onnx", int8) <= INT8_TOLERANCE
+    assert "int8" in json.loads((model_dir / "card.json").read_text())
+
+
 ESTIMATORS = sorted(p for p in MODELS.glob("*") if (p / "estimator.onnx").is_file())
 ESTIMATOR_CARD_KEYS = {"module", "variant", "date", "epochs", "trained_on", "training_minutes", "gpu_minutes",
                        "val_conservative_loss", "evaluation"}
