@@ -15,7 +15,7 @@ import torch
 
 
 PROVENANCE_KEYS = ("checkpoint", "task", "family", "iteration", "total_env_steps", "train_seconds",
-                   "parity_max_abs_error", "step_parity_max_abs_error")
+                   "parity_max_abs_error", "step_parity_max_abs_error", "int8_relative_error")
 """export.json keys that describe where the model came from rather than how to run it."""
 
 

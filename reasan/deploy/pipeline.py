@@ -122,6 +122,8 @@ def _how_to_get(module: str, path: Path) -> str:
 
 
 def _vector(value, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """``value`` as float32 of ``shape`` (a flat one of the right size is reshaped); finiteness is checked by the
+    caller, once for all of a tick's sensors."""
     if value is None:
         raise ReasanError(f"Sensors.{name} is missing; this pipeline needs it every tick")
     x = np.asarray(value, dtype=np.float32)
@@ -130,9 +132,17 @@ def _vector(value, shape: tuple[int, ...], name: str) -> np.ndarray:
             x = x.reshape(shape)
         else:
             raise ReasanError(f"Sensors.{name} has shape {x.shape}; expected {shape}")
-    if not all_finite(x):
-        raise ReasanError(f"Sensors.{name} contains NaN or inf; check that sensor")
     return x
+
+
+def _read_sensors(sensors: Sensors, fields: dict[str, tuple[int, ...]]) -> dict[str, np.ndarray]:
+    """The ``fields`` of ``sensors`` (name -> shape) checked and converted; one reduction tests them all for NaN and
+    inf, and only then is the culprit looked for."""
+    values = {name: _vector(getattr(sensors, name), shape, name) for name, shape in fields.items()}
+    if not all_finite(np.concatenate([x.reshape(-1) for x in values.values()])):
+        bad = next(name for name, x in values.items() if not all_finite(x))
+        raise ReasanError(f"Sensors.{bad} contains NaN or inf; check that sensor")
+    return values
 
 
 def _layout_plan(layout: list[dict], module: str, action_size: int) -> list[tuple[str, np.ndarray]]:
@@ -192,6 +202,11 @@ class Pipeline:
             if module in self.policies:
                 self._check_ray_policy(module)
         self._check_lineage()
+        # the Sensors fields every tick needs, with their shapes
+        self._fields = {"gyro": (3,), "gravity": (3,), "joint_pos": (12,), "joint_vel": (12,)}
+        if "shield" in self.policies:
+            self._fields.update({"lidar_grid": GRID_SHAPE} if self.estimator is not None else {"rays": (NUM_RAYS,)})
+        self._fields.update({"goal": (2,)} if "nav" in self.policies else {"command": (3,)})
         self.reset()
 
     # -- construction --------------------------------------------------------------------------------
@@ -321,29 +336,23 @@ class Pipeline:
 
     def tick(self, sensors: Sensors) -> PipelineOutput:
         """One 50 Hz step of every module, top to bottom."""
-        gyro = _vector(sensors.gyro, (3,), "gyro")
-        gravity = _vector(sensors.gravity, (3,), "gravity")
-        q = _vector(sensors.joint_pos, (12,), "joint_pos")
-        qd = _vector(sensors.joint_vel, (12,), "joint_vel")
+        values = _read_sensors(sensors, self._fields)
+        gyro, gravity, q, qd = values["gyro"], values["gravity"], values["joint_pos"], values["joint_vel"]
         timings: dict[str, float] = {}
         out = {}
-        rays = None
-        if "shield" in self.policies:
-            if self.estimator is not None:
-                grid = _vector(sensors.lidar_grid, GRID_SHAPE, "lidar_grid")
-                start = time.perf_counter()
-                rays = self.estimator(grid, gravity, gyro)
-                timings["estimator"] = (time.perf_counter() - start) * 1e3
-            else:
-                rays = _vector(sensors.rays, (NUM_RAYS,), "rays")
+        rays = values.get("rays")
+        if self.estimator is not None:
+            start = time.perf_counter()
+            rays = self.estimator(values["lidar_grid"], gravity, gyro)
+            timings["estimator"] = (time.perf_counter() - start) * 1e3
         if "nav" in self.policies:
-            goal = _vector(sensors.goal, (2,), "goal")
+            goal = values["goal"]
             sources = {"base_ang_vel_b": gyro, "projected_gravity": gravity, "goal_pos_xy_yaw_frame": goal,
                        "last_action": self._prev["nav"]}
             command = self._run("nav", timings, self._nav_obs(sources), rays[None])
             out["nav_command"] = command
         else:
-            command = _vector(sensors.command, (3,), "command")
+            command = values["command"]
         if "shield" in self.policies:
             sources = {"base_ang_vel_b": gyro, "projected_gravity": gravity, "input_velocity_command": command,
                        "last_action": self._prev["shield"]}

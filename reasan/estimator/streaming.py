@@ -17,9 +17,9 @@ as the full network's, ``lidar_out``, ``motion_out``.
 For the main network (RayEstimator) the tick is rewritten for inference with the same weights, exactly
 (up to float rounding): the token projection is split into its LiDAR columns and the IMU columns summed
 over the azimuth patch (so the IMU part is one small product instead of one per token), the learnable
-temporal encoding folds into the projection's bias, and the Transformer layers run as plain 2-D matrix
-products without the exporter's per-head reshapes. Together these take a quarter off the tick on one
-CPU core. Other variants get their full frame encodings back from the two states.
+temporal encoding folds into the projection's bias, the Transformer layers run as plain 2-D matrix
+products without the exporter's per-head reshapes, and the U-Net's upsampling is one matrix product per
+level. Together these take a quarter off the tick on one CPU core. Other variants get their full frame encodings back from the two states.
 
 Episode start: the history is padded as in training (reasan.deploy.history.SensorHistory: grids zero, IMU =
 the first reading). The padding frame's encodings are what the graph returns as the newest entries of its
@@ -84,13 +84,47 @@ class _TokenProjection(nn.Module):
         return (tokens + self.spatial).reshape(b * self.tokens, -1)
 
 
+def upsample_matrix(length_in: int, length_out: int) -> torch.Tensor:
+    """(length_in, length_out) M such that x @ M is UNet1d's Up resampling of x (..., length_in): linear x2 with
+    aligned corners, zero-padded to the skip's length. One product instead of a Resize and a Pad node."""
+    up = F.interpolate(torch.eye(length_in)[None], scale_factor=2.0, mode="linear", align_corners=True)[0]
+    missing = length_out - up.shape[-1]
+    return F.pad(up, (missing // 2, missing - missing // 2))
+
+
+class _Head(nn.Module):
+    """RayEstimator's U-Net head with each Up's resampling as one matrix product (upsample_matrix)."""
+
+    def __init__(self, head: nn.Module, length: int):
+        super().__init__()
+        self.head = head
+        lengths = [length]
+        for _ in head.down:
+            lengths.append(lengths[-1] // 2)  # max_pool1d(2) floors
+        for i, (short, long) in enumerate(zip(lengths[:0:-1], lengths[-2::-1])):
+            self.register_buffer(f"up{i}", upsample_matrix(short, long))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, d, L) -> (B, out_ch, L) (out_ch 1: (B, L)), as UNet1d.forward."""
+        skips = [self.head.inc(x)]
+        for down in self.head.down:
+            skips.append(down(F.max_pool1d(skips[-1], 2)))
+        x = skips.pop()
+        for i, up in enumerate(self.head.up):
+            x = up.conv(torch.cat([skips.pop(), torch.matmul(x, getattr(self, f"up{i}"))], dim=1))
+        x = self.head.out(x)
+        return x.squeeze(1) if x.shape[1] == 1 else x
+
+
 class StreamingEstimator(nn.Module):
     """Wraps a trained estimator (any variant with ``frames`` and ``from_frames``) for inference, in eval mode."""
 
     def __init__(self, model: nn.Module):
         super().__init__()
         self.model = model
-        self.project = _TokenProjection(model) if isinstance(model, RayEstimator) else None
+        main = isinstance(model, RayEstimator)
+        self.project = _TokenProjection(model) if main else None
+        self.head = _Head(model.head, model.tokens) if main else None
         self.eval()  # the wrapper too: an exporter restoring a training wrapper would put the network in training
 
     def forward(self, grid: torch.Tensor, imu: torch.Tensor, lidar_in: torch.Tensor,
@@ -111,5 +145,5 @@ class StreamingEstimator(nn.Module):
             x = encoder_layer(layer, x, b)
         if model.transformer.norm is not None:
             x = model.transformer.norm(x)
-        rays = model.head(x.reshape(b, model.tokens, -1).transpose(1, 2))  # (B, tokens) or (B, patch, tokens)
+        rays = self.head(x.reshape(b, model.tokens, -1).transpose(1, 2))  # (B, tokens) or (B, patch, tokens)
         return rays if model.patch == 1 else rays.transpose(1, 2).reshape(b, NUM_RAYS)
