@@ -237,7 +237,7 @@ U-Net width 16 (0.23 M weights), for the 3 ms budget of the whole chain on one c
 
 
 def build_estimator(variant: str) -> nn.Module:
-    """A freshly initialised network of the named variant (main, gru, convgru, agg, fast)."""
+    """A freshly initialised network of the named variant (main, gru, convgru, agg, fast, lite)."""
     if variant not in ESTIMATORS:
         raise ReasanError(f"unknown estimator variant {variant!r}; valid: {', '.join(ESTIMATORS)}")
     return ESTIMATORS[variant]()
