@@ -25,7 +25,7 @@ def test_reexport_replaces_the_files_and_reports_the_stale_ones(checkpoint_path,
     printed = capsys.readouterr().out
     assert "replaced in" in printed and "policy.onnx" in printed
     assert "removed from" in printed and "card.json" in printed
-    assert sorted(p.name for p in out.iterdir()) == ["export.json", "policy.onnx", "policy.pt"]
+    assert sorted(p.name for p in out.iterdir()) == ["export.json", "policy.onnx", "policy.pt", "policy_int8.onnx"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")], "no staging folder may stay behind"
     umask = os.umask(0)
     os.umask(umask)

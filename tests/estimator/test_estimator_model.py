@@ -15,7 +15,7 @@ def test_main_network_has_the_papers_size():
     assert count_parameters(build_estimator("main")) == 2_139_489  # paper: ~2.14 M
 
 
-@pytest.mark.parametrize("variant", ["main", "gru", "convgru", "fast"])
+@pytest.mark.parametrize("variant", ["main", "gru", "convgru", "fast", "lite"])
 def test_variants_map_a_history_to_180_rays(variant):
     model = build_estimator(variant).eval()
     with torch.inference_mode():
@@ -23,14 +23,17 @@ def test_variants_map_a_history_to_180_rays(variant):
     assert rays.shape == (2, 180) and torch.isfinite(rays).all()
 
 
-def test_agg_is_the_main_network_and_fast_a_narrow_one():
+def test_agg_is_the_main_network_and_fast_and_lite_narrow_ones():
     assert type(build_estimator("agg")) is type(build_estimator("main")) is type(build_estimator("fast"))
-    assert set(ESTIMATORS) == {"main", "gru", "convgru", "agg", "fast"}
+    assert type(build_estimator("lite")) is type(build_estimator("main"))
+    assert set(ESTIMATORS) == {"main", "gru", "convgru", "agg", "fast", "lite"}
     assert count_parameters(build_estimator("fast")) < count_parameters(build_estimator("main")) / 4
+    assert len(build_estimator("lite").transformer.layers) == 1
+    assert count_parameters(build_estimator("lite")) < count_parameters(build_estimator("fast")) * 2 / 3
 
 
 def test_unknown_variant_lists_the_valid_ones():
-    with pytest.raises(ReasanError, match="unknown estimator variant 'lstm'; valid: main, gru, convgru, agg, fast"):
+    with pytest.raises(ReasanError, match="unknown estimator variant 'lstm'; valid: main, gru, convgru, agg, fast, lite"):
         build_estimator("lstm")
 
 
