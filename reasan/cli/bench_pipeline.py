@@ -75,7 +75,7 @@ def _pipeline_models(models_dir: Path, tmp: Path) -> tuple[dict[str, dict[str, P
     random-weight ones in tmp (an int8 copy quantised from the float stand-in)."""
     from reasan.artifacts import ESTIMATOR_STEP_FILE, POLICY_FILE
     from reasan.deploy.estimator import estimator_onnx
-    from reasan.deploy.pipeline import PRECISIONS, _how_to_get
+    from reasan.deploy.pipeline import PRECISIONS, missing_model_message
 
     paths = {precision: {} for precision in PRECISIONS}
     sources = {}
@@ -84,7 +84,7 @@ def _pipeline_models(models_dir: Path, tmp: Path) -> tuple[dict[str, dict[str, P
         if (folder / POLICY_FILE).is_file():
             for precision, name in PRECISIONS.items():
                 if not (folder / name).is_file():
-                    raise ReasanError(_how_to_get(module, folder / name))
+                    raise ReasanError(missing_model_message(module, folder / name))
                 paths[precision][module] = folder / name
             sources[module] = str(folder / PRECISIONS["int8"])
             continue
@@ -191,7 +191,8 @@ def bench_pipeline(models_dir: Path, ticks: int, warmup: int, cpu: int | None) -
         "warmup": warmup,
         "modules": {m: {"model": sources[m], **stats(module_ms["estimator+nav+shield+loco"][m])}
                     for m in ("estimator", "nav", "shield", "loco")},
-        "float_modules": {m: stats(module_ms["estimator+nav+shield+loco, float policies"][m]) for m in ("nav", "shield", "loco")},
+        "float_modules": {m: stats(module_ms["estimator+nav+shield+loco, float policies"][m])
+                          for m in ("nav", "shield", "loco")},
         "chains": {name: stats(xs) for name, xs in results.items()},
     }
 

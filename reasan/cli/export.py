@@ -29,7 +29,8 @@ def main(argv=None) -> None:
 
         existed = (args.quantize / POLICY_INT8_FILE).is_file()
         error = add_int8(args.quantize)
-        print(f"{'replaced' if existed else 'wrote'} {args.quantize / POLICY_INT8_FILE}; int8 vs float actions within {100 * error:.2f} % of their range over a random rollout")
+        print(f"{'replaced' if existed else 'wrote'} {args.quantize / POLICY_INT8_FILE}; int8 vs float actions within "
+              f"{100 * error:.2f} % of their range over a random rollout")
         return
     if args.run is None or args.out is None:
         raise ReasanError("give a run folder or checkpoint and --out DIR (or --quantize EXPORTED_DIR)")

@@ -108,13 +108,15 @@ class PipelineOutput:
     """Wall time of each module's inference this tick."""
 
 
-def _how_to_get(module: str, path: Path) -> str:
+def missing_model_message(module: str, path: Path) -> str:
+    """The one-line error for a module file that is not there, saying how to make it."""
     folder = path.parent
     if module == "estimator":
         how = f"train it with `reasan-train estimator` (writes {folder}/{ESTIMATOR_FILE})"
     elif path.name == POLICY_INT8_FILE and (folder / POLICY_FILE).is_file():
         return (f"pipeline module {module!r}: {str(path)!r} not found (an export older than the int8 graphs); add it "
-                f"with `reasan-export --quantize {folder}`, or run the float graph (precision='float', --precision float)")
+                f"with `reasan-export --quantize {folder}`, or load the float graphs "
+                f"(Pipeline.from_models_dir(..., precision='float'))")
     else:
         how = f"train it with `reasan-train {module}` and run `reasan-export RUN --out {folder}`"
     return (f"pipeline module {module!r}: {str(path)!r} not found; {how}, or copy {folder.name}/ from the "
@@ -190,7 +192,7 @@ class Pipeline:
         self.paths = {m: Path(p) for m, p in paths.items() if p is not None}
         for module, path in self.paths.items():
             if not path.is_file():
-                raise ReasanError(_how_to_get(module, path))
+                raise ReasanError(missing_model_message(module, path))
         self.modules = tuple(m for m in MODULES if m in self.paths)
         self.policies: dict[str, OnnxPolicy] = {}
         for module in ("nav", "shield", "loco"):

@@ -19,7 +19,8 @@ For the main network (RayEstimator) the tick is rewritten for inference with the
 over the azimuth patch (so the IMU part is one small product instead of one per token), the learnable
 temporal encoding folds into the projection's bias, the Transformer layers run as plain 2-D matrix
 products without the exporter's per-head reshapes, and the U-Net's upsampling is one matrix product per
-level. Together these take a quarter off the tick on one CPU core. Other variants get their full frame encodings back from the two states.
+level. Together these take a quarter off the tick on one CPU core. Other variants get their full frame
+encodings back from the two states.
 
 Episode start: the history is padded as in training (reasan.deploy.history.SensorHistory: grids zero, IMU =
 the first reading). The padding frame's encodings are what the graph returns as the newest entries of its

@@ -5,12 +5,12 @@ float32) rather than by arithmetic, so ONNX Runtime's dynamic quantisation (int8
 activations quantised on the fly) of the LSTM and the MLP layers runs them about a third faster on one core
 (docs/performance.md). The weights use 7 of the 8 bits (``reduce_range``): AVX2 CPUs without VNNI sum pairs of
 u8 x s8 products in 16 bits, which saturate with full-range weights; on the shipped policies that made the
-int8 actions 6-15x further from the float ones. The copy, ``policy_int8.onnx``, keeps the float model's metadata plus its precision and
-the sha256 of the float graph it came from (the lineage checks accept either).
+int8 actions 6-15x further from the float ones. The copy, ``policy_int8.onnx``, keeps the float model's
+metadata plus its precision and the sha256 of the float graph it came from (the lineage checks accept either).
 
-The export checks the copy against the float graph over a rollout of random observations. Its bound is loose
-(quantisation error grows far outside the observations a policy was trained on); the closed-loop evaluations
-in docs/performance.md are what show the int8 policies behave as the float ones.
+The export checks the copy against the float graph over a rollout of random observations, relative to the
+action range. Its bound is loose (it catches a broken quantisation, not a subtle drift); the closed-loop
+evaluations in docs/performance.md are what show the int8 policies behave as the float ones.
 """
 
 from __future__ import annotations
@@ -87,13 +87,15 @@ def add_int8(folder: Path, tolerance: float = INT8_TOLERANCE) -> float:
     folder = Path(folder)
     float_path = folder / POLICY_FILE
     if not float_path.is_file():
-        raise ReasanError(f"{str(folder)!r} has no {POLICY_FILE} to quantise; export the policy with reasan-export first")
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        raise ReasanError(f"{str(folder)!r} has no {POLICY_FILE} to quantise; export the policy with reasan-export "
+                          f"first")
+    with tempfile.TemporaryDirectory(dir=folder, prefix=".int8-") as tmp:  # same file system: an atomic rename
         staged = Path(tmp) / POLICY_INT8_FILE
         quantize_policy(float_path, staged)
         error = int8_rollout_error(float_path, staged)
         if error > tolerance:
             raise ReasanError(f"the int8 graph's actions differ from the float one's by {100 * error:.1f} % > "
-                              f"{100 * tolerance:g} % of their range over a random rollout; {POLICY_INT8_FILE} not written")
+                              f"{100 * tolerance:g} % of their range over a random rollout; "
+                              f"{POLICY_INT8_FILE} not written")
         staged.replace(folder / POLICY_INT8_FILE)
     return error

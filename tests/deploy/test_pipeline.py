@@ -172,7 +172,7 @@ def test_int8_policies_are_the_default_and_follow_the_float_ones(stack, tmp_path
     old.mkdir(parents=True)
     (old / "policy.onnx").write_bytes((stack["models"] / "loco" / "policy.onnx").read_bytes())
     with pytest.raises(ReasanError, match=r"an export older than the int8 graphs\); add it with `reasan-export "
-                                          r"--quantize .*loco`, or run the float graph"):
+                                          r"--quantize .*loco`, or load the float graphs"):
         Pipeline.from_models_dir(tmp_path / "models", modules=("loco",))
 
 
