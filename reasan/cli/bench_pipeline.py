@@ -55,7 +55,7 @@ def random_policy_onnx(family: str, path: Path, env_cfg: dict | None = None, see
     return path
 
 
-def random_estimator_onnx(path: Path, variant: str = "fast") -> Path:
+def random_estimator_onnx(path: Path, variant: str = "lite") -> Path:
     """reasan.estimator's network (random weights) exported with its metadata as the one-tick graph (the one the
     pipeline runs, estimator_step.onnx)."""
     import torch
