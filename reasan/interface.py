@@ -77,12 +77,14 @@ IMU_LAYOUT = ("projected_gravity",) * 3 + ("ang_vel_rad_s",) * 3
 ESTIMATOR_INPUTS = ("grid", "imu")
 ESTIMATOR_OUTPUTS = ("rays",)
 """The full-history graph: grid (1, 15, 30, 180) / GRID_RANGE_M and imu (1, 15, 6), oldest first -> rays (1, 180)."""
-ESTIMATOR_STEP_INPUTS = ("grid", "imu", "lidar_in", "motion_in")
-ESTIMATOR_STEP_OUTPUTS = ("rays", "lidar_out", "motion_out")
+ESTIMATOR_STATE_INPUTS = ("lidar_in", "motion_in")
+ESTIMATOR_STATE_OUTPUTS = ("lidar_out", "motion_out")
+ESTIMATOR_STEP_INPUTS = ("grid", "imu", *ESTIMATOR_STATE_INPUTS)
+ESTIMATOR_STEP_OUTPUTS = ("rays", *ESTIMATOR_STATE_OUTPUTS)
 """The one-tick graph: this tick's grid (1, 30, 180) / GRID_RANGE_M and imu (1, 6), plus the state the previous
 tick returned (the last 14 frames' encodings: ``lidar`` (1, 180, 14, channels), azimuth first, and ``motion``
 (1, 14, channels); shapes as the graph's inputs) -> rays (1, 180) and the next state. The state tensors are
-ESTIMATOR_STEP_INPUTS[2:] and ESTIMATOR_STEP_OUTPUTS[1:], paired in order. An episode starts from the padding
+ESTIMATOR_STATE_INPUTS and ESTIMATOR_STATE_OUTPUTS, paired in order. An episode starts from the padding
 frame's encodings, the newest entries of the state outputs after a run on a zero grid and the first IMU reading
 (from a zero state), repeated along ESTIMATOR_STATE_FRAME_AXIS."""
 ESTIMATOR_STATE_FRAME_AXIS = -2

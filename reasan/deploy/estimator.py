@@ -13,8 +13,8 @@ from reasan.deploy.model_check import check_family
 from reasan.deploy.policy import all_finite
 from reasan.errors import ReasanError
 from reasan.interface import (
-    ESTIMATOR_STATE_FRAME_AXIS, ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, GRID_ELEVATION_BINS, GRID_RANGE_M,
-    GRID_SHAPE, HISTORY_FRAMES, IMU_DIM, NUM_RAYS,
+    ESTIMATOR_STATE_FRAME_AXIS, ESTIMATOR_STATE_INPUTS, ESTIMATOR_STATE_OUTPUTS, ESTIMATOR_STEP_INPUTS,
+    ESTIMATOR_STEP_OUTPUTS, GRID_ELEVATION_BINS, GRID_RANGE_M, GRID_SHAPE, HISTORY_FRAMES, IMU_DIM, NUM_RAYS,
 )
 
 ESTIMATOR_FILE = KIND_FILES["estimator"][0]
@@ -28,14 +28,12 @@ def estimator_onnx(folder: Path) -> Path:
     return step if step.is_file() else folder / ESTIMATOR_FILE
 
 
-STATE_INPUTS, STATE_OUTPUTS = ESTIMATOR_STEP_INPUTS[2:], ESTIMATOR_STEP_OUTPUTS[1:]
-
-
 def run_step(session: ort.InferenceSession, grid: np.ndarray, imu: np.ndarray,
              state: list[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
     """One tick of the step graph: grid (1, 30, 180) normalised, imu (1, 6), the state tensors in
     reasan.interface order -> rays (1, 180) and the next state."""
-    rays, *state = session.run(list(ESTIMATOR_STEP_OUTPUTS), {"grid": grid, "imu": imu, **dict(zip(STATE_INPUTS, state))})
+    feeds = {"grid": grid, "imu": imu, **dict(zip(ESTIMATOR_STATE_INPUTS, state))}
+    rays, *state = session.run(list(ESTIMATOR_STEP_OUTPUTS), feeds)
     return rays, state
 
 
@@ -43,7 +41,7 @@ def episode_start_state(session: ort.InferenceSession, imu: np.ndarray) -> list[
     """The step graph's state at an episode start (reasan.interface.ESTIMATOR_STEP_INPUTS): the padding frame's
     encodings, from a run on a zero grid and the first IMU reading ``imu`` (1, 6), repeated over the history."""
     shapes = {i.name: i.shape for i in session.get_inputs()}
-    zeros = [np.zeros(shapes[name], np.float32) for name in STATE_INPUTS]
+    zeros = [np.zeros(shapes[name], np.float32) for name in ESTIMATOR_STATE_INPUTS]
     _, state = run_step(session, np.zeros((1, GRID_ELEVATION_BINS, NUM_RAYS), np.float32), imu, zeros)
     axis = ESTIMATOR_STATE_FRAME_AXIS
     return [np.repeat(np.take(x, [-1], axis=axis), HISTORY_FRAMES - 1, axis=axis) for x in state]
@@ -68,7 +66,7 @@ class OnnxEstimator:
         want_in = {"grid": [1, *frames, *GRID_SHAPE], "imu": [1, *frames, IMU_DIM]}
         want_out = {"rays": [1, NUM_RAYS]}
         if self.streaming:  # lidar (1, 180, 14, C) azimuth first, motion (1, 14, C)
-            for name, out, lead in zip(STATE_INPUTS, STATE_OUTPUTS, ([1, NUM_RAYS], [1])):
+            for name, out, lead in zip(ESTIMATOR_STATE_INPUTS, ESTIMATOR_STATE_OUTPUTS, ([1, NUM_RAYS], [1])):
                 state = inputs[name]
                 if len(state) != len(lead) + 2 or not isinstance(state[-1], int):
                     raise ReasanError(f"estimator {str(path)!r}: state input {name!r} is {state}; it needs a static shape "

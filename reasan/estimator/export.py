@@ -29,8 +29,9 @@ from reasan.estimator import streaming
 from reasan.estimator.model import build_estimator
 from reasan.estimator.trainer import BEST, load_estimator_checkpoint, load_weights
 from reasan.interface import (
-    ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS, ESTIMATOR_STATE_FRAME_AXIS, ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS,
-    GRID_ELEVATION_BINS, GRID_RANGE_M, HISTORY_FRAMES, IMU_DIM, IMU_LAYOUT, NUM_RAYS,
+    ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS, ESTIMATOR_STATE_FRAME_AXIS, ESTIMATOR_STATE_INPUTS, ESTIMATOR_STATE_OUTPUTS,
+    ESTIMATOR_STEP_INPUTS, ESTIMATOR_STEP_OUTPUTS, GRID_ELEVATION_BINS, GRID_RANGE_M, HISTORY_FRAMES, IMU_DIM,
+    IMU_LAYOUT, NUM_RAYS,
 )
 
 OPSET = 17
@@ -55,8 +56,8 @@ def estimator_metadata(variant: str, epochs: int, val_loss: float) -> dict:
 
 def step_metadata(metadata: dict) -> dict:
     """The full graph's metadata plus what a runtime needs to carry the step graph's state."""
-    return {**metadata, "graph": "step", "state_inputs": list(ESTIMATOR_STEP_INPUTS[2:]),
-            "state_outputs": list(ESTIMATOR_STEP_OUTPUTS[1:]), "state_shapes": [[1, *s] for s in streaming.STATE_SHAPES],
+    return {**metadata, "graph": "step", "state_inputs": list(ESTIMATOR_STATE_INPUTS),
+            "state_outputs": list(ESTIMATOR_STATE_OUTPUTS), "state_shapes": [[1, *s] for s in streaming.STATE_SHAPES],
             "state_frame_axis": ESTIMATOR_STATE_FRAME_AXIS,
             "episode_start": "run once on a zero grid and the first IMU reading from a zero state; repeat the newest "
                              "frame of each state output along state_frame_axis as the state; then run the tick"}

@@ -66,8 +66,8 @@ def rollout_parity(actor, onnx_path: Path, steps: int = 50, batch: int = 4, seed
 
 def export_run(run: Path, out_dir: Path, force: bool = False) -> dict:
     """Export a run's latest (or given) checkpoint to ``out_dir``: policy.onnx, its int8 copy policy_int8.onnx
-    (reasan.policies.quantize), policy.pt (actor weights without optimizer state) and export.json, written beside it, parity-checked and then swapped in whole
-    (reasan.deploy.model_folder); raise if ONNX and torch disagree. The summary lists the files
+    (reasan.policies.quantize), policy.pt (actor weights without optimizer state) and export.json, written beside
+    it, parity-checked and then swapped in whole (reasan.deploy.model_folder); raise if ONNX and torch disagree. The summary lists the files
     ``replaced`` and ``dropped`` (those of the old folder that described the old model)."""
     ckpt_path = latest_checkpoint(run)
     ckpt = load_checkpoint(ckpt_path)
