@@ -1,5 +1,5 @@
-"""reasan-bench sim|shield|raycast|pipeline|estimator: env-steps/s of the loco task (physics only, + policy inference,
-+ PPO training) and of the shield task in both fidelities; ray-casting ms per call; deployed-pipeline latency per
+"""reasan-bench sim|shield|raycast|update|pipeline|estimator: env-steps/s of the loco task (physics only, + policy
+inference, + PPO training), a profile of its PPO iteration (phases, host syncs, operators) and of the shield task in both fidelities; ray-casting ms per call; deployed-pipeline latency per
 50 Hz tick and module on one CPU core; exported estimators' validation loss, ray error and latency side by side."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from reasan.cli import user_errors
 from reasan.cli.outputs import add_version, check_output, check_positive, write_json
 from reasan.errors import ReasanError
 
-TARGETS = ("sim", "shield", "raycast", "pipeline", "estimator")
+TARGETS = ("sim", "shield", "raycast", "update", "pipeline", "estimator")
 
 
 @user_errors
@@ -25,7 +25,10 @@ def main(argv=None) -> None:
     p.add_argument("--num-envs", type=int, nargs="+", default=[16, 64, 256])
     p.add_argument("--steps", type=int, default=50, help="policy steps per measurement")
     p.add_argument("--threads", type=int, default=0, help="cpu backend threads (0 = all cores)")
-    p.add_argument("--train-iterations", type=int, default=2)
+    p.add_argument("--train-iterations", type=int, default=2, help="sim, shield: timed PPO iterations; update: "
+                   "profiled iterations")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="update: agent settings to profile, e.g. agent.ppo.use_mixed_precision=true")
     p.add_argument("--fidelity", nargs="+", default=["kinematic", "physics"], help="shield: fidelities to measure")
     p.add_argument("--num-worlds", type=int, nargs="+", default=None, help="raycast: worlds per call "
                                                                            "(default 4096 on cuda, 256 on cpu)")
@@ -108,6 +111,18 @@ def main(argv=None) -> None:
 
     cpu = f"{os.cpu_count()} cores ({cpu_model()}), {utc_now()}"
     gpu = torch.cuda.get_device_name() if device.startswith("cuda") else "none"
+    if args.target == "update":
+        from reasan.cli.bench_update import bench_update, print_update
+
+        print(f"CPU: {cpu}")
+        results = [bench_update(n, args.backend, device, args.threads, args.train_iterations, args.overrides)
+                   for n in args.num_envs]
+        for r in results:
+            print_update(r)
+        if args.out is not None:
+            write_json(args.out, {"date": utc_now(), "cpu": cpu, "runs": results})
+            print(f"wrote {args.out}")
+        return
     if args.target == "shield":
         print(f"shield task (stage 2, level 9); CPU: {cpu}; GPU: {gpu}; learner on {device}")
         print(f"{'envs':>6} {'fidelity':>10} {'backend':>10} {'env':>10} {'+inference':>12} {'+training':>12} {'peak GPU GB':>12}")

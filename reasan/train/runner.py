@@ -12,6 +12,7 @@ from pathlib import Path
 
 import torch
 from rsl_rl.runners import OnPolicyRunner
+from torch.profiler import record_function
 from torch.utils.tensorboard import SummaryWriter
 
 from reasan import config
@@ -148,7 +149,7 @@ class Trainer:
                 t0 = time.time()
                 logs: dict[str, list[float]] = collections.defaultdict(list)
                 ended, ended_reward, ended_length = [], [], []
-                with torch.inference_mode():
+                with torch.inference_mode(), record_function("reasan.collect"):
                     for _ in range(steps):
                         actions = alg.act(obs)
                         obs, rew, dones, extras = env.step(actions.to(env.device))
@@ -169,8 +170,10 @@ class Trainer:
                     rewards_hist.extend(torch.stack(ended_reward)[done].tolist())
                     lengths_hist.extend(torch.stack(ended_length)[done].tolist())
                     collect_s = time.time() - t0
-                    alg.compute_returns(obs)
-                losses, stats = alg.update()
+                    with record_function("reasan.returns"):
+                        alg.compute_returns(obs)
+                with record_function("reasan.update"):  # labels for reasan-bench update's profile
+                    losses, stats = alg.update()
                 completed = it
                 iter_s = time.time() - t0
                 self.total_env_steps += steps * env.num_envs * self.world_size

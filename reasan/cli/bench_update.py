@@ -1,0 +1,90 @@
+"""reasan-bench update: where one PPO iteration of the loco task spends its time (collection, returns, update),
+its host syncs and its costliest operators, read with torch.profiler. The update's host syncs stall the GPU's
+queue, so their count is printed beside the time."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+PHASES = ("reasan.collect", "reasan.returns", "reasan.update")
+"""torch.profiler.record_function labels of reasan.train.runner.Trainer.train."""
+SYNC_EVENTS = ("cudaStreamSynchronize", "cudaDeviceSynchronize", "cudaEventSynchronize")
+SCALAR_READS = ("aten::item", "aten::_local_scalar_dense")
+
+
+def _sync() -> None:
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        torch.cuda.synchronize()
+
+
+def bench_update(num_envs: int, backend: str | None, device: str, threads: int, iterations: int,
+                 overrides: list[str] | None = None, top: int = 12) -> dict:
+    """Profile ``iterations`` loco PPO iterations after one warm-up; overrides are ``agent.`` --set items."""
+    from torch.profiler import ProfilerActivity, profile
+
+    from reasan import config
+    from reasan.cli.train import TrainCfg
+    from reasan.tasks.loco import LocoEnv
+    from reasan.tasks.loco_cfg import LocoEnvCfg
+    from reasan.tasks.registry import get_task
+    from reasan.train.runner import Trainer
+
+    task = get_task("loco")
+    cfg = TrainCfg(env=LocoEnvCfg(num_envs=num_envs, backend=backend, num_threads=threads), agent=task.agent_cfg())
+    config.apply_overrides(cfg, overrides or [])
+    env = LocoEnv(cfg.env)
+    cuda = device.startswith("cuda")
+    activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])
+    with tempfile.TemporaryDirectory() as tmp:
+        trainer = Trainer(task, cfg.env, cfg.agent, env, Path(tmp), device=device)
+        trainer.train(1, verbose=False)  # warm-up: allocation, cuDNN plans, warp kernels
+        _sync()
+        start = time.perf_counter()
+        with profile(activities=activities) as prof:
+            trainer.train(iterations, verbose=False)
+            _sync()
+        wall_s = time.perf_counter() - start
+    events = prof.key_averages()
+    by_name = {e.key: e for e in events}
+
+    def total_ms(name: str) -> float:
+        e = by_name.get(name)
+        return 0.0 if e is None else e.cpu_time_total / 1e3 / iterations
+
+    def count(names) -> float:
+        return sum(by_name[n].count for n in names if n in by_name) / iterations
+
+    self_key = "self_device_time_total" if cuda else "self_cpu_time_total"
+    ranked = sorted((e for e in events if not e.key.startswith("reasan.")), key=lambda e: getattr(e, self_key),
+                    reverse=True)[:top]
+    steps = cfg.agent.num_steps_per_env * num_envs
+    return {
+        "num_envs": num_envs, "backend": env.sim.backend, "device": device,
+        "gpu": torch.cuda.get_device_name() if cuda else "none",
+        "ppo": {"epochs": cfg.agent.ppo.num_learning_epochs, "mini_batches": cfg.agent.ppo.num_mini_batches,
+                "steps_per_env": cfg.agent.num_steps_per_env, "tf32": cfg.agent.tf32,
+                "mixed_precision": cfg.agent.ppo.use_mixed_precision},
+        "iteration_ms": wall_s * 1e3 / iterations, "env_steps_per_s": steps * iterations / wall_s,
+        "phases_ms": {name.split(".")[1]: total_ms(name) for name in PHASES},
+        "host_syncs": count(SYNC_EVENTS), "scalar_reads": count(SCALAR_READS),
+        "top_ops": [{"name": e.key, "self_ms": getattr(e, self_key) / 1e3 / iterations, "calls": e.count / iterations}
+                    for e in ranked],
+    }
+
+
+def print_update(r: dict) -> None:
+    p = r["ppo"]
+    print(f"loco PPO iteration, {r['num_envs']} envs on {r['backend']} physics, learner on {r['device']} ({r['gpu']}); "
+          f"{p['epochs']} epochs x {p['mini_batches']} mini-batches of {p['steps_per_env']} steps, tf32 {p['tf32']}, "
+          f"bf16 {p['mixed_precision']}")
+    print(f"iteration {r['iteration_ms']:.1f} ms = {r['env_steps_per_s']:,.0f} env-steps/s with the update; "
+          + ", ".join(f"{k} {v:.1f} ms" for k, v in r["phases_ms"].items()))
+    print(f"per iteration: {r['host_syncs']:.0f} host syncs (stream/device/event synchronize), "
+          f"{r['scalar_reads']:.0f} scalar reads (.item())")
+    print(f"{'operator':<48} {'self ms':>9} {'calls':>7}")
+    for op in r["top_ops"]:
+        print(f"{op['name'][:48]:<48} {op['self_ms']:>9.2f} {op['calls']:>7.0f}")
