@@ -252,20 +252,27 @@ def free_space_metrics(r: Rollout) -> dict[str, float]:
             "unstable_episodes": float(r.unstable.sum())}
 
 
+def _bound(env: ShieldEnv, shield: Policy) -> ShieldEnv:
+    """Hand the env to a shield that reads its ground truth (the privileged expert row)."""
+    if hasattr(shield, "bind"):
+        shield.bind(env)
+    return env
+
+
 def run_scenario(name: str, shield: Policy, bench: ShieldBenchCfg, seed: int,
                  frame_callback: Callable | None = None) -> dict[str, float]:
     """One scenario, one seed, one policy -> its metrics."""
     check_loco(bench.loco_model)
     if name == "herding":
-        env = ShieldEnv(herding_env_cfg(bench, seed))
+        env = _bound(ShieldEnv(herding_env_cfg(bench, seed)), shield)
         r = rollout(env, shield, bench.herding_s, hold_commands=torch.zeros(env.num_envs, 3),
                     frame_callback=frame_callback)
         return herding_metrics(r)
     if name == "softchase":
-        env = ShieldEnv(softchase_env_cfg(bench, seed))
+        env = _bound(ShieldEnv(softchase_env_cfg(bench, seed)), shield)
         return softchase_metrics(rollout(env, shield, bench.softchase_s, frame_callback=frame_callback))
     if name == "free_space":
-        env = ShieldEnv(free_space_env_cfg(bench, seed))
+        env = _bound(ShieldEnv(free_space_env_cfg(bench, seed)), shield)
         return free_space_metrics(rollout(env, shield, bench.free_s, frame_callback=frame_callback))
     raise ReasanError(f"unknown shield scenario {name!r}; valid: {', '.join(SCENARIOS)}")
 

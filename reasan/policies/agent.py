@@ -44,6 +44,9 @@ class AgentCfg:
     tf32: bool = True
     """On CUDA, let matmuls and cuDNN use TF32 (10-bit mantissa inputs, fp32 accumulation): the PPO update
     runs several times faster and the policy-gradient noise dwarfs the rounding."""
+    critic_warmup_iterations: int = 0
+    """PPO from an actor trained otherwise (a distilled student): the actor stays frozen at its learning rate for
+    this many iterations while the fresh critic learns its values."""
     model: RecurrentModelCfg = field(default_factory=RecurrentModelCfg)
     ppo: PpoCfg = field(default_factory=PpoCfg)
 
@@ -103,4 +106,8 @@ class RayAgentCfg(AgentCfg):
 
 def agent_cfg_type(agent_cfg: dict) -> type[AgentCfg]:
     """The config class a checkpoint's saved agent_cfg dict belongs to."""
+    if "distillation" in agent_cfg:
+        from reasan.experts.distill import ShieldDistillAgentCfg
+
+        return ShieldDistillAgentCfg
     return RayAgentCfg if "actor_rays" in agent_cfg else AgentCfg

@@ -16,7 +16,7 @@ from reasan import config
 from reasan.deploy.policy import OnnxPolicy, Policy
 from reasan.errors import ReasanError
 from reasan.interface import STATE_INPUTS
-from reasan.policies.agent import RayAgentCfg, agent_cfg_type
+from reasan.policies.agent import AgentCfg, RayAgentCfg, agent_cfg_type
 
 RAY_FAMILIES = ("shield", "nav")
 
@@ -29,11 +29,13 @@ def build_actor(infos: dict, state_dict: dict | None) -> RNNModel:
 
     cfg_type = agent_cfg_type(infos["agent_cfg"])
     family = infos.get("family")
-    if (family in RAY_FAMILIES) != (cfg_type is RayAgentCfg):
+    ray = issubclass(cfg_type, RayAgentCfg)
+    if (family in RAY_FAMILIES) != ray:
         want = "RayAgentCfg" if family in RAY_FAMILIES else "AgentCfg"
         raise ReasanError(f"checkpoint of family {family!r} holds a {cfg_type.__name__} agent config where {want} "
                           f"is expected; is its family label wrong?")
-    agent = config.from_dict(cfg_type, infos["agent_cfg"]).to_rsl_rl()
+    # the actor's layout is the ray agent's for every ray config (a distilled student is the same network)
+    agent = (RayAgentCfg.to_rsl_rl if ray else AgentCfg.to_rsl_rl)(config.from_dict(cfg_type, infos["agent_cfg"]))
     groups = list(agent["obs_groups"]["actor"])
     dims = infos["obs_dims"]
     missing = [g for g in groups if g not in dims]
@@ -41,7 +43,7 @@ def build_actor(infos: dict, state_dict: dict | None) -> RNNModel:
         raise ReasanError(f"checkpoint has observation groups {sorted(dims)}; its actor needs {groups} (missing {missing})")
     obs = TensorDict({g: torch.zeros(1, int(dims[g])) for g in groups}, batch_size=[1])
     kwargs = {k: v for k, v in agent["actor"].items() if k != "class_name"}
-    model_cls = RayRNNModel if cfg_type is RayAgentCfg else RNNModel
+    model_cls = RayRNNModel if ray else RNNModel
     actor = model_cls(obs, {"actor": groups}, "actor", infos["num_actions"], **kwargs)
     if state_dict is None:
         return actor.eval()

@@ -105,6 +105,10 @@ class KinematicSim:
         cols = [_interp_uniform(command[:, c], self._grid[c], self._steady[c]) for c in range(3)]
         return torch.stack(cols, dim=1) * self._gain_scale
 
+    def time_constant_s(self) -> torch.Tensor:
+        """(N, 3) each world's time constant of its velocity response per component, s (dt / rate)."""
+        return self.dt_s / (self._rate * self._rate_scale).clamp(min=1e-3, max=1.0)
+
     def step(self, command: torch.Tensor) -> torch.Tensor:
         """One policy step under the command (N, 3); returns the (all False) unstable mask, as BatchedSim."""
         target = self.steady_state(command)

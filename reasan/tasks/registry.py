@@ -68,6 +68,20 @@ def _shield_stage2_cfg():
     return shield_stage2_cfg()
 
 
+def _shield_distill_cfg():
+    from reasan.tasks.shield import shield_stage2_cfg
+
+    cfg = shield_stage2_cfg()
+    cfg.expert_obs = True
+    return cfg
+
+
+def _shield_distill_agent_cfg():
+    from reasan.experts.distill import ShieldDistillAgentCfg
+
+    return ShieldDistillAgentCfg()
+
+
 def _nav_env(cfg):
     from reasan.tasks.nav import NavEnv
 
@@ -97,6 +111,9 @@ TASKS: dict[str, TaskSpec] = {
                  _shield_cfg, RayAgentCfg, _shield_env),
         TaskSpec("shield-stage2", "Safety shield, stage 2: + SoftChase obstacles by level, returning commands",
                  "shield", _shield_stage2_cfg, RayAgentCfg, _shield_env),
+        TaskSpec("shield-distill", "Safety shield by imitation: DAgger distillation of the privileged safety expert "
+                 "(reasan.experts) over the stage-2 scene; resumes in shield-stage2 for PPO fine-tuning", "shield",
+                 _shield_distill_cfg, _shield_distill_agent_cfg, _shield_env),
         TaskSpec("nav", "Navigation over the frozen shield and loco: Scatter (+ ping-pong obstacles by level) "
                  "and Maze goals with Dijkstra guidance", "nav", _nav_cfg, _nav_agent_cfg, _nav_env),
     )

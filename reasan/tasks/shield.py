@@ -30,7 +30,7 @@ from reasan.tasks import rewards as R
 from reasan.tasks.bodies import Body
 from reasan.tasks.commands import uniform
 from reasan.tasks.env import BatchedEnv
-from reasan.tasks.ray_task import FIDELITIES, RaySensing, RayTaskCfg, check_loco_model, make_body
+from reasan.tasks.ray_task import FIDELITIES, RaySensing, RayTaskCfg, check_loco_model, make_body, response_lag_s
 
 VARIANTS = ("rea", "stat", "heu")
 PROPRIO_DIM = 12
@@ -108,6 +108,10 @@ class ShieldEnvCfg(RayTaskCfg):
     curriculum: ShieldCurriculumCfg = field(default_factory=ShieldCurriculumCfg)
     scene: ShieldSceneCfg = field(default_factory=ShieldSceneCfg)
     motion: MotionCfg = field(default_factory=MotionCfg)
+    expert_obs: bool = False
+    """Add the privileged observation group "expert" (reasan.experts.teacher) for a distillation teacher."""
+    expert_obstacles: int = 8
+    """Nearest obstacles in the "expert" group."""
 
 
 def shield_stage2_cfg() -> ShieldEnvCfg:
@@ -161,6 +165,8 @@ class ShieldEnv(BatchedEnv, RaySensing):
         self.ray_dist_m = torch.full((n, NUM_RAYS), cfg.ray_clip_m, device=dev)
         self.ray_obstacle_vel_b = torch.zeros(n, NUM_RAYS, 2, device=dev)
         self.ray_hit_dynamic = torch.zeros(n, NUM_RAYS, dtype=torch.bool, device=dev)
+        self.response_lag_s = response_lag_s(cfg, body).to(dev)
+        """(N,) each robot's velocity time constant, s (the safety expert's lag)."""
         self.reset()
 
     def _rand(self, low, high, shape) -> torch.Tensor:
@@ -368,8 +374,24 @@ class ShieldEnv(BatchedEnv, RaySensing):
         n, cfg = self.num_envs, self.cfg
         priv = torch.cat([self.body.base_lin_vel_b, torch.zeros(n, 3, device=self.device)], dim=1)
         critic_rays = (self.layer_dist_m / cfg.critic_ray_clip_m).reshape(n, -1)
-        return TensorDict({"proprio": self.proprio_obs(), "rays": self.ray_obs(), "priv": priv,
-                           "critic_rays": critic_rays}, batch_size=[n], device=self.device)
+        groups = {"proprio": self.proprio_obs(), "rays": self.ray_obs(), "priv": priv, "critic_rays": critic_rays}
+        if cfg.expert_obs:
+            groups["expert"] = self.expert_observation()
+        return TensorDict(groups, batch_size=[n], device=self.device)
+
+    def expert_observation(self) -> torch.Tensor:
+        """(N, 7 + 6 x expert_obstacles) the safety expert's ground truth (reasan.experts.teacher.pack): input
+        command, base velocity, each robot's response time constant, the nearest obstacles' constraints."""
+        from reasan.experts import teacher
+        from reasan.experts.safety import footprint_constraints
+
+        lay, b = self.layout, self.body
+        vel_w = torch.zeros_like(lay.center_xy_m)
+        vel_w[:, self.dynamic_slots] = self.motion.velocity_xy
+        cons = footprint_constraints(b.base_pos_w[:, :2], b.base_yaw_rad, lay.kind, lay.center_xy_m, lay.half_extent_m,
+                                     lay.yaw_rad, vel_w, lay.dynamic, self.cfg.expert_obstacles)
+        vel_b = torch.cat([b.base_lin_vel_b[:, :2], b.base_ang_vel_b[:, 2:3]], dim=1)
+        return teacher.pack(self.commands, vel_b, self.response_lag_s, cons)
 
     def state_dict(self) -> dict:
         return {"levels": self.levels.cpu()}

@@ -17,6 +17,7 @@ from torch.utils.tensorboard import SummaryWriter
 
 from reasan import config
 from reasan.deploy.model_check import interface_record
+from reasan.experts.distill import DISTILLATION, PPO, is_distillation, load_into, to_checkpoint
 from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg
 from reasan.tasks.registry import TaskSpec
@@ -61,12 +62,17 @@ def checkpoint_infos(task: TaskSpec, env_cfg, agent_cfg: AgentCfg, env) -> dict:
     }
 
 
+PRIVILEGED_ONLY_GROUPS = ("expert",)
+"""Observation groups that only a teacher reads: a checkpoint may have them or not."""
+
+
 def check_compatible(infos: dict, expected: dict, path: Path) -> None:
     """Raise a one-line error when a checkpoint does not fit the task being trained."""
     if infos["family"] != expected["family"]:
         raise ReasanError(f"checkpoint {str(path)!r} is for task {infos['task']!r} (family {infos['family']!r}); "
                           f"expected a {expected['family']!r} checkpoint for task {expected['task']!r}")
-    if infos["obs_dims"] != expected["obs_dims"] or infos["num_actions"] != expected["num_actions"]:
+    dims = lambda d: {k: v for k, v in d.items() if k not in PRIVILEGED_ONLY_GROUPS}  # noqa: E731
+    if dims(infos["obs_dims"]) != dims(expected["obs_dims"]) or infos["num_actions"] != expected["num_actions"]:
         raise ReasanError(f"checkpoint {str(path)!r} has obs sizes {infos['obs_dims']} and {infos['num_actions']} actions; "
                           f"task {expected['task']!r} needs {expected['obs_dims']} and {expected['num_actions']}")
 
@@ -91,8 +97,11 @@ class Trainer:
         self.world_size = self.runner.gpu_world_size
         self.is_main = self.runner.gpu_global_rank == 0
         """Only rank 0 logs and writes checkpoints; every rank steps its own envs."""
-        self.infos = checkpoint_infos(task, env_cfg, agent_cfg, env)
+        self.distilling = is_distillation(self.alg)
+        self.infos = dict(checkpoint_infos(task, env_cfg, agent_cfg, env), algorithm=DISTILLATION if self.distilling else PPO)
         self.start_iteration = 0
+        self.ppo_start_iteration = 0
+        """Where PPO took over from another algorithm's actor (the critic warm-up counts from here)."""
         self.last_saved: tuple[int, Path] | None = None
         """(iteration, path) of the last checkpoint this trainer wrote."""
         self.total_env_steps = 0
@@ -103,10 +112,13 @@ class Trainer:
     def _resume(self, path: Path) -> None:
         ckpt = load_checkpoint(path, map_location=self.device)
         check_compatible(ckpt["infos"], self.infos, path)
-        # a checkpoint slimmed to its weights (to carry it to a GPU job) resumes with a fresh optimizer
-        load_cfg = dict(self.alg.get_default_load_cfg(), optimizer="optimizer_state_dict" in ckpt)
-        self.alg.load(ckpt, load_cfg, strict=True)
+        # across algorithms only the actor carries over; a checkpoint slimmed to its weights resumes with a fresh optimizer
+        note = load_into(self.alg, ckpt)
         self.start_iteration = int(ckpt["iter"]) + 1
+        self.ppo_start_iteration = self.start_iteration if note and not self.distilling else int(
+            ckpt["infos"].get("ppo_start_iteration", 0))
+        if note:
+            print(f"{path.name} was trained by {ckpt['infos'].get('algorithm', PPO)}: {note}")
         self.total_env_steps = int(ckpt["infos"].get("total_env_steps", 0))
         self.train_seconds = float(ckpt["infos"].get("train_seconds", 0.0))
         self.env.load_state_dict(ckpt["infos"].get("env_state", {}))
@@ -115,9 +127,10 @@ class Trainer:
     def save(self, iteration: int) -> Path | None:
         if not self.is_main:
             return None
-        saved = self.alg.save()
+        saved = to_checkpoint(self.alg.save())
         saved["iter"] = iteration
         infos = dict(self.infos, total_env_steps=self.total_env_steps, train_seconds=self.train_seconds,
+                     ppo_start_iteration=self.ppo_start_iteration,
                      saved_at=datetime.datetime.now().isoformat(timespec="seconds"))
         infos["env_state"] = self.env.state_dict()
         saved["infos"] = infos
@@ -149,9 +162,13 @@ class Trainer:
                 t0 = time.time()
                 logs: dict[str, list[float]] = collections.defaultdict(list)
                 ended, ended_reward, ended_length = [], [], []
+                expert_drives = self.distilling and it < getattr(self.agent_cfg, "expert_drives_iterations", 0)
+                frozen_actor = self._freeze_actor(it)
                 with torch.inference_mode(), record_function("reasan.collect"):
                     for _ in range(steps):
                         actions = alg.act(obs)
+                        if expert_drives:  # DAgger warm-up: the teacher's labels drive
+                            actions = alg.transition.privileged_actions
                         obs, rew, dones, extras = env.step(actions.to(env.device))
                         obs, rew, dones = obs.to(self.device), rew.to(self.device), dones.to(self.device)
                         alg.process_env_step(obs, rew, dones, extras)
@@ -174,6 +191,8 @@ class Trainer:
                         alg.compute_returns(obs)
                 with record_function("reasan.update"):  # labels for reasan-bench update's profile
                     losses, stats = alg.update()
+                if frozen_actor is not None:
+                    self._thaw_actor(frozen_actor)
                 completed = it
                 iter_s = time.time() - t0
                 self.total_env_steps += steps * env.num_envs * self.world_size
@@ -198,6 +217,23 @@ class Trainer:
         if self.world_size > 1:
             self.check_ranks_in_sync()
         return last_path
+
+    def _freeze_actor(self, it: int) -> float | None:
+        """During the critic warm-up, stop the actor's gradients; returns the learning rate to restore."""
+        if self.distilling or it >= self.ppo_start_iteration + self.agent_cfg.critic_warmup_iterations \
+                or self.ppo_start_iteration == 0:
+            return None
+        for p in self.alg.actor.parameters():
+            p.requires_grad_(False)
+        return self.alg.learning_rate
+
+    def _thaw_actor(self, learning_rate: float) -> None:
+        """Undo _freeze_actor; the adaptive schedule saw no KL from a frozen actor, so its rate is reset."""
+        for p in self.alg.actor.parameters():
+            p.requires_grad_(True)
+        self.alg.learning_rate = learning_rate
+        for group in self.alg.optimizer.param_groups:
+            group["lr"] = learning_rate
 
     def _all_ranks_agree(self, flag: bool) -> bool:
         """True on every rank when any rank says so, so that all ranks leave the loop together."""

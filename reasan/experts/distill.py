@@ -1,0 +1,98 @@
+"""Distillation of the safety expert into the shield actor with rsl-rl's Distillation (DAgger), and the checkpoint
+conversions that let PPO fine-tune a distilled student and distillation start from a PPO actor.
+
+The student is the shield's actor unchanged (ray CNN + LSTM + MLP, reasan.policies.ray_model), so a distilled
+checkpoint exports, deploys and trains upper modules like any shield. Checkpoints keep reasan's one format: the
+student's weights are saved as ``actor_state_dict``, with ``infos["algorithm"]`` naming what trained them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from reasan.errors import ReasanError
+from reasan.experts.safety import SafetyExpertCfg
+from reasan.experts.teacher import EXPERT_GROUP
+from reasan.policies.agent import ACTOR_OBS_GROUPS, RayAgentCfg
+
+EXPERTS = {"safety": "reasan.experts.teacher:SafetyExpertModel"}
+"""Expert names (agent.expert_name) -> rsl-rl teacher classes."""
+DISTILLATION, PPO = "distillation", "ppo"
+
+
+@dataclass
+class DistillationCfg:
+    """rsl-rl Distillation settings."""
+
+    num_learning_epochs: int = 1
+    gradient_length: int = 12
+    """Steps of truncated back-propagation through the student's LSTM (divides num_steps_per_env)."""
+    learning_rate: float = 1e-3
+    max_grad_norm: float = 1.0
+    loss_type: str = "mse"
+
+
+@dataclass
+class ShieldDistillAgentCfg(RayAgentCfg):
+    """The shield's agent (same actor, so checkpoints interchange with PPO's) trained by imitation of an expert."""
+
+    max_iterations: int = 2000
+    save_interval: int = 50
+    expert_name: str = "safety"
+    expert: SafetyExpertCfg = field(default_factory=SafetyExpertCfg)
+    distillation: DistillationCfg = field(default_factory=DistillationCfg)
+    expert_drives_iterations: int = 10
+    """DAgger warm-up: the expert's commands drive the robots for this many iterations, then the student's."""
+    student_std: float = 0.05
+    """Action noise of the student while it drives (its distribution is not trained by imitation)."""
+
+    def to_rsl_rl(self) -> dict:
+        if self.expert_name not in EXPERTS:
+            raise ReasanError(f"unknown expert {self.expert_name!r} (agent.expert_name); valid: {', '.join(EXPERTS)}")
+        if self.num_steps_per_env % self.distillation.gradient_length:
+            raise ReasanError(f"agent.distillation.gradient_length={self.distillation.gradient_length} must divide "
+                              f"agent.num_steps_per_env={self.num_steps_per_env}")
+        base = super().to_rsl_rl()
+        student = dict(base["actor"], distribution_cfg=dict(base["actor"]["distribution_cfg"], init_std=self.student_std))
+        return {
+            "num_steps_per_env": self.num_steps_per_env, "save_interval": self.save_interval,
+            "obs_groups": {"student": list(ACTOR_OBS_GROUPS), "teacher": [EXPERT_GROUP]},
+            "student": student, "teacher": {"class_name": EXPERTS[self.expert_name], **vars(self.expert)},
+            "algorithm": {"class_name": "rsl_rl.algorithms.Distillation", **vars(self.distillation)},
+            "logger": "tensorboard", "check_for_nan": True,
+        }
+
+
+def is_distillation(alg) -> bool:
+    from rsl_rl.algorithms import Distillation
+
+    return isinstance(alg, Distillation)
+
+
+def to_checkpoint(saved: dict) -> dict:
+    """rsl-rl's Distillation.save() in reasan's checkpoint format (the student as the actor; no teacher: the expert
+    has no weights). PPO's dict passes unchanged."""
+    if "student_state_dict" not in saved:
+        return saved
+    out = {k: v for k, v in saved.items() if k not in ("student_state_dict", "teacher_state_dict")}
+    out["actor_state_dict"] = saved["student_state_dict"]
+    return out
+
+
+def load_into(alg, ckpt: dict) -> str:
+    """Load a reasan checkpoint into a PPO or Distillation algorithm, across the two; returns a note for the log
+    ("" when the checkpoint is the algorithm's own)."""
+    trained_by = ckpt["infos"].get("algorithm", PPO)
+    own = trained_by == (DISTILLATION if is_distillation(alg) else PPO)
+    with_optimizer = own and "optimizer_state_dict" in ckpt
+    if is_distillation(alg):
+        alg._raw_student.load_state_dict(ckpt["actor_state_dict"], strict=True)
+        alg.teacher_loaded = True
+        if with_optimizer:
+            alg.optimizer.load_state_dict(ckpt["optimizer_state_dict"])
+        return "" if own else "the student starts from the PPO checkpoint's actor"
+    if own:
+        alg.load(ckpt, dict(alg.get_default_load_cfg(), optimizer=with_optimizer), strict=True)
+        return ""
+    alg.load(ckpt, {"actor": True, "critic": False, "optimizer": False}, strict=True)
+    return "the actor is the distilled student; the critic starts from fresh weights (see agent.critic_warmup_iterations)"

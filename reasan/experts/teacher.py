@@ -1,0 +1,102 @@
+"""The safety expert as rsl-rl teacher and as a benchmark row: one packed privileged observation group.
+
+The group "expert" (built by the shield task when ``env.expert_obs`` is on) holds, per world, the input command,
+the base velocity in the yaw frame, the robot's response time constant and the nearest obstacles' constraints
+(reasan.experts.safety.Constraints), so that the teacher is a parameter-free function of the observation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn as nn
+
+from reasan.deploy.policy import Policy
+from reasan.experts.safety import Constraints, SafetyExpertCfg, check_cfg, safe_command
+from reasan.interface import NUM_RAYS
+
+EXPERT_GROUP = "expert"
+HEAD_DIM = 7
+"""command (3), base velocity v_x, v_y, w_z in the yaw frame (3), response time constant s (1)."""
+PER_OBSTACLE = 6
+"""normal (2), distance m (1), velocity m/s (2), moving (1)."""
+FAR_M = 1e3
+"""Distance written for an empty slot (the observation must be finite)."""
+
+
+def pack(command: torch.Tensor, vel_b: torch.Tensor, lag_s: torch.Tensor, cons: Constraints) -> torch.Tensor:
+    """(N, HEAD_DIM + PER_OBSTACLE * M) from command (N, 3), vel_b (N, 3), lag_s (N,) and M constraints."""
+    dist = torch.nan_to_num(cons.distance_m, posinf=FAR_M).clamp(max=FAR_M)
+    per = torch.cat([cons.normal_b, dist[..., None], cons.velocity_b, cons.dynamic[..., None].float()], dim=-1)
+    return torch.cat([command, vel_b, lag_s[:, None], per.flatten(1)], dim=1)
+
+
+def unpack(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, Constraints]:
+    """The inverse of pack: command, vel_b, lag_s, constraints (FAR_M distances back to +inf)."""
+    per = obs[:, HEAD_DIM:].reshape(obs.shape[0], -1, PER_OBSTACLE)
+    dist = torch.where(per[..., 2] >= FAR_M, torch.full_like(per[..., 2], math.inf), per[..., 2])
+    cons = Constraints(normal_b=per[..., 0:2], distance_m=dist, velocity_b=per[..., 3:5], dynamic=per[..., 5] > 0.5)
+    return obs[:, 0:3], obs[:, 3:6], obs[:, 6], cons
+
+
+class SafetyExpertModel(nn.Module):
+    """rsl-rl teacher model (Distillation's ``teacher`` class): the safety filter over the "expert" group.
+
+    Built as rsl-rl builds models, ``(obs, obs_groups, obs_set, output_dim, **cfg)`` with cfg the fields of
+    SafetyExpertCfg; it has no parameters and no state."""
+
+    is_recurrent = False
+
+    def __init__(self, obs, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int, **cfg):
+        super().__init__()
+        if list(obs_groups[obs_set]) != [EXPERT_GROUP]:
+            raise ValueError(f"the safety expert reads the observation group {EXPERT_GROUP!r} alone, got "
+                             f"{obs_groups[obs_set]} (set env.expert_obs=true)")
+        if output_dim != 3:
+            raise ValueError(f"the safety expert outputs 3 command components, not {output_dim}")
+        self.cfg = SafetyExpertCfg(**cfg)
+        check_cfg(self.cfg)
+
+    def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
+        command, vel_b, lag_s, cons = unpack(obs[EXPERT_GROUP])
+        return safe_command(command, vel_b, cons, self.cfg, lag_s=lag_s)
+
+    def reset(self, dones=None, hidden_state=None) -> None:
+        """Stateless."""
+
+    def get_hidden_state(self):
+        return None
+
+    def detach_hidden_state(self, dones=None) -> None:
+        """Stateless."""
+
+
+class PrivilegedShield(Policy):
+    """The expert as a shield row of the benchmark: reads its env's ground truth (``bind(env)`` per scenario)."""
+
+    family = "shield"
+    num_actions = 3
+    metadata: dict = {}
+
+    def __init__(self, batch: int, cfg: SafetyExpertCfg | None = None):
+        from reasan.tasks.shield import PROPRIO_DIM
+
+        self.batch, self.cfg = batch, cfg or SafetyExpertCfg()
+        check_cfg(self.cfg)
+        self.input_dims = {"proprio": PROPRIO_DIM, "rays": NUM_RAYS}
+        self.obs_dim = PROPRIO_DIM + NUM_RAYS
+        self.env = None
+
+    def bind(self, env) -> None:
+        self.env = env
+
+    def reset(self, mask=None) -> None:
+        """Stateless."""
+
+    def act(self, proprio: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
+        self.check_inputs((proprio, rays))
+        if self.env is None:
+            raise RuntimeError("PrivilegedShield.act before bind(env)")
+        command, vel_b, lag_s, cons = unpack(self.env.expert_observation())
+        return safe_command(proprio[:, 6:9].to(command), vel_b, cons, self.cfg, lag_s=lag_s)
