@@ -78,9 +78,7 @@ def train_main(argv: list[str]) -> dict:
         raise ReasanError(f"run folder {str(run_dir)!r} already holds estimator checkpoints; continue it with "
                           f"--resume {run_dir} or choose another --run-dir")
     if args.export is not None:
-        check_replaceable(args.export, "estimator", "estimator", force=False)
-        if args.export.exists() and not args.export.is_dir():
-            raise ReasanError(f"--export {str(args.export)!r} is a file; give a folder")
+        check_replaceable(args.export, "estimator", "estimator", force=False, source=run_dir, flag="--export")
     train_data, val_data = ShardDataset(args.data / "train"), ShardDataset(args.data / "val")
     trainer = EstimatorTrainer(cfg, train_data, val_data, run_dir, resume=args.resume)
     print(f"training estimator {cfg.variant!r} on {len(train_data)} frames ({len(val_data)} validation) on "

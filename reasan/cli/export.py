@@ -17,7 +17,8 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="reasan-export", description=__doc__)
     p.add_argument("run", type=Path, nargs="?", help="run folder (latest checkpoint) or a model_<it>.pt file")
     p.add_argument("--out", type=Path, help="output folder, e.g. exported/loco")
-    p.add_argument("--force", action="store_true", help="replace a folder that holds a model of another task")
+    p.add_argument("--force", action="store_true", help="replace an export of another task (files no export wrote "
+                   "are never removed: a folder holding any is refused)")
     p.add_argument("--quantize", type=Path, metavar="EXPORTED_DIR", help="instead of exporting a run: add the int8 "
                    "graph policy_int8.onnx to a folder exported before int8 graphs, from its policy.onnx")
     add_version(p)
@@ -36,14 +37,18 @@ def main(argv=None) -> None:
         raise ReasanError("give a run folder or checkpoint and --out DIR (or --quantize EXPORTED_DIR)")
     from reasan.policies.export import export_run
 
+    made = not args.out.parent.exists()
     summary = export_run(args.run, args.out, force=args.force)
+    if made:
+        print(f"made folder {args.out.parent}")
     print(f"exported {summary['checkpoint']} (iteration {summary['iteration']}) to {args.out}/policy.onnx and "
           f"policy_int8.onnx; ONNX vs torch max abs error {summary['parity_max_abs_error']:.2e}, int8 vs float "
           f"{100 * summary['int8_relative_error']:.2f} % of the action range")
     if summary["replaced"]:
         print(f"replaced in {args.out}: {', '.join(summary['replaced'])}")
     if summary["dropped"]:
-        print(f"removed from {args.out} (they described the replaced model): {', '.join(summary['dropped'])}")
+        print(f"removed from {args.out} (the earlier export's files this one does not write): "
+              f"{', '.join(summary['dropped'])}")
 
 
 if __name__ == "__main__":

@@ -143,7 +143,7 @@ def export_estimator(checkpoint: Path, out_dir: Path, tolerance: float = PARITY_
     load_weights(model, ckpt, ckpt["variant"])
     metadata = estimator_metadata(ckpt["variant"], int(ckpt["epoch"]), float(ckpt["val_loss"]))
     out_dir = Path(out_dir)
-    check_replaceable(out_dir, "estimator", "estimator", force)
+    check_replaceable(out_dir, "estimator", "estimator", force, source=checkpoint)
     staged = staging_folder(out_dir)
     try:
         export_onnx(model, staged / FULL_FILE, metadata)

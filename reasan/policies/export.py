@@ -67,8 +67,9 @@ def rollout_parity(actor, onnx_path: Path, steps: int = 50, batch: int = 4, seed
 def export_run(run: Path, out_dir: Path, force: bool = False) -> dict:
     """Export a run's latest (or given) checkpoint to ``out_dir``: policy.onnx, its int8 copy policy_int8.onnx
     (reasan.policies.quantize), policy.pt (actor weights without optimizer state) and export.json, written beside
-    it, parity-checked and then swapped in whole (reasan.deploy.model_folder); raise if ONNX and torch disagree. The summary lists the files
-    ``replaced`` and ``dropped`` (those of the old folder that described the old model)."""
+    it, parity-checked and then swapped in whole (reasan.deploy.model_folder); raise if ONNX and torch disagree, or
+    if ``out_dir`` holds anything an earlier export did not write. The summary lists the files ``replaced`` and
+    ``dropped`` (those of the earlier export that this one does not write)."""
     ckpt_path = latest_checkpoint(run)
     ckpt = load_checkpoint(ckpt_path)
     infos = ckpt["infos"]
@@ -81,7 +82,7 @@ def export_run(run: Path, out_dir: Path, force: bool = False) -> dict:
     obs_dim = sum(int(x.shape[-1]) for name, x in zip(wrapper.input_names, wrapper.get_dummy_inputs())
                   if name not in STATE_INPUTS)
     out_dir = Path(out_dir)
-    check_replaceable(out_dir, family, infos["task"], force)
+    check_replaceable(out_dir, family, infos["task"], force, source=ckpt_path)
     metadata = {
         "task": infos["task"], "family": family, "iteration": int(ckpt["iter"]),
         "total_env_steps": int(infos.get("total_env_steps", 0)), "train_seconds": float(infos.get("train_seconds", 0.0)),

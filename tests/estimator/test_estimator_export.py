@@ -107,8 +107,11 @@ def test_export_never_replaces_a_policy_folder_and_reexport_swaps(checkpoint, tm
     out = tmp_path / "estimator"
     export_estimator(checkpoint[0], out)
     (out / "card.json").write_text("{}")
+    with pytest.raises(ReasanError, match=r"holds what no export wrote \(card.json\)"):
+        export_estimator(checkpoint[0], out, force=True)
+    (out / "card.json").unlink()
     summary = export_estimator(checkpoint[0], out)
-    assert "estimator.onnx" in summary["replaced"] and summary["dropped"] == ["card.json"]
+    assert "estimator.onnx" in summary["replaced"] and summary["dropped"] == []
     assert sorted(p.name for p in out.iterdir()) == ["estimator.onnx", "estimator.pt", "estimator_step.onnx", "export.json"]
 
 
