@@ -38,7 +38,10 @@ def main(argv=None) -> None:
     from reasan.policies.export import export_run
 
     made = not args.out.parent.exists()
-    summary = export_run(args.run, args.out, force=args.force)
+    try:
+        summary = export_run(args.run, args.out, force=args.force)
+    except KeyboardInterrupt:
+        raise KeyboardInterrupt(f"{args.out} left as it was") from None
     if made:
         print(f"made folder {args.out.parent}")
     print(f"exported {summary['checkpoint']} (iteration {summary['iteration']}) to {args.out}/policy.onnx and "

@@ -21,7 +21,8 @@ def add_version(parser: argparse.ArgumentParser) -> None:
 
 
 def check_output(path: Path | None, suffix: str, flag: str) -> Path | None:
-    """Before any work: ``path`` must end in ``suffix`` and its folder must exist or be creatable (made now)."""
+    """Before any work: ``path`` must end in ``suffix`` and be writable (tried: created and removed, or opened for
+    appending); of its folders at most the last may be missing (made now, and said), so that a typo makes no tree."""
     if path is None:
         return None
     path = Path(path)
@@ -30,13 +31,33 @@ def check_output(path: Path | None, suffix: str, flag: str) -> Path | None:
     if path.is_dir():
         raise ReasanError(f"{flag} {str(path)!r} is a folder; give a {suffix} file")
     parent = path.parent
-    for folder in (parent, *parent.parents):
-        if folder.exists():
-            if not folder.is_dir():
-                raise ReasanError(f"{flag} {str(path)!r}: {str(folder)!r} is a file, not a folder")
-            break
-    parent.mkdir(parents=True, exist_ok=True)
+    missing = next((folder for folder in reversed((parent, *parent.parents)) if not folder.is_dir()), None)
+    if missing is not None and missing.exists():
+        raise ReasanError(f"{flag} {str(path)!r}: {str(missing)!r} is a file, not a folder")
+    if missing is not None and missing != parent:
+        raise ReasanError(f"{flag} {str(path)!r}: folder {str(missing)!r} does not exist; create it first "
+                          f"(at most the file's own folder is made)")
+    try:
+        if missing is not None:
+            parent.mkdir()
+        _try_writing(path)
+    except OSError as err:
+        if missing is not None and parent.is_dir() and not any(parent.iterdir()):
+            parent.rmdir()
+        raise ReasanError(f"{flag} {str(path)!r} cannot be written ({err.strerror or err}); give a path in a folder "
+                          f"you can write to") from None
+    if missing is not None:
+        print(f"made folder {parent} for {flag}")
     return path
+
+
+def _try_writing(path: Path) -> None:
+    if path.exists():
+        with open(path, "ab"):  # appending nothing: the file stays as it is
+            return
+    with open(path, "xb"):
+        pass
+    path.unlink()
 
 
 def check_positive(**values) -> None:

@@ -210,3 +210,37 @@ def test_checkpoint_moves_between_backends(checkpoint_path, tmp_path):
 def test_train_more_mini_batches_than_envs(capsys, cli_error):
     msg = cli_error(train_cli.main, ["loco", "--num-envs", "2", "--set", "agent.ppo.num_mini_batches=4"])
     assert "num_mini_batches=4" in msg and "--num-envs" in msg
+
+
+def test_ctrl_c_in_play_is_one_line_and_exit_130(tmp_path):
+    """Ctrl-C printed a traceback in reasan-play, reasan-export and reasan-bench (train already handled it)."""
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "reasan.cli.play", "herding", "--episodes", "2", "--out", "r.json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in proc.stdout:  # in the middle of the work
+        if line.startswith("running"):
+            break
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and err.strip() == "interrupted", err
+    assert not (tmp_path / "r.json").exists()
+
+
+def test_every_cli_turns_an_interrupt_into_one_line(capsys):
+    from reasan.cli import bench as bench_cli
+    from reasan.cli import user_errors
+
+    for main in (play_cli.main, export_cli.main, bench_cli.main, train_cli.main):
+        assert main.__wrapped__ is not None  # each entry point goes through user_errors
+
+    @user_errors
+    def interrupted(argv=None):
+        raise KeyboardInterrupt("'exported/loco' left as it was")
+
+    with pytest.raises(SystemExit) as exc:
+        interrupted([])
+    assert exc.value.code == 130
+    assert capsys.readouterr().err == "interrupted; 'exported/loco' left as it was\n"

@@ -39,15 +39,45 @@ def test_output_inside_a_file_is_refused(tmp_path, capsys, cli_error):
     assert "'afile' is a file, not a folder" in msg
 
 
-def test_walk_json_is_strict_and_names_seed_and_model(exported, tmp_path):
-    out = tmp_path / "new" / "folder" / "tour.json"  # folders are made before the run
+def test_walk_json_is_strict_and_names_seed_and_model(exported, tmp_path, capsys):
+    out = tmp_path / "new" / "tour.json"  # its folder is made before the run, and said
     play_cli.main(["walk", "--policy", str(exported / "policy.onnx"), "--seed", "3", "--out", str(out)])
+    assert capsys.readouterr().out.startswith(f"made folder {tmp_path / 'new'} for --out\n")
     record = json.loads(out.read_text())  # json.loads accepts NaN; check the text too
     assert "NaN" not in out.read_text() and "Infinity" not in out.read_text()
     assert record["run"]["seed"] == 3 and record["run"]["scenario"] == "walk"
     digest = hashlib.sha256((exported / "policy.onnx").read_bytes()).hexdigest()
     assert record["run"]["models"]["loco"]["sha256"] == digest
     assert len(record["segments"]) > 0
+
+
+@pytest.mark.parametrize("main, argv", [
+    (play_cli.main, ["walk", "--out", "/proc/x.json"]),
+    (play_cli.main, ["paper", "--results-md", "/proc/x.md"]),
+    (bench_cli.main, ["pipeline", "--out", "/proc/x.json"]),
+    (train_cli.main, ["fit-response", "--out", "/proc/x.json"]),
+])
+def test_an_output_that_cannot_be_written_is_refused_before_the_work(main, argv, capsys, cli_error):
+    """It failed after the whole run, and the results were lost."""
+    msg = cli_error(main, argv)
+    assert f"{argv[-1]!r} cannot be written" in msg and "a folder you can write to" in msg
+    assert capsys.readouterr().out == ""  # nothing ran
+
+
+def test_an_output_writability_probe_leaves_files_as_they_were(tmp_path):
+    from reasan.cli.outputs import check_output
+
+    (tmp_path / "old.json").write_text("{}")
+    check_output(tmp_path / "old.json", ".json", "--out")
+    check_output(tmp_path / "new.json", ".json", "--out")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.json"] and (tmp_path / "old.json").read_text() == "{}"
+
+
+def test_an_output_more_than_one_missing_folder_deep_is_refused(tmp_path, cli_error):
+    """Any depth of missing folders was made silently."""
+    msg = cli_error(play_cli.main, ["walk", "--out", "typo/deep/r.json"])
+    assert "folder 'typo' does not exist; create it first" in msg
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_strict_json_turns_non_finite_numbers_into_null(tmp_path):
