@@ -2,8 +2,8 @@
 
 Scenarios: walk (loco tour / --eval benchmark), herding, softchase, shield-bench (the shield benchmark), the
 navigation scenarios scasparse, scadense, maze, dymaze, hold, multirobot, mesh (the shipped office, or your own
-mesh with --mesh-scene FILE.toml; reasan.eval.scenarios) and paper (Tables I and II into docs/results.md,
-reasan.eval.paper)."""
+mesh with --mesh-scene FILE.toml; reasan.eval.scenarios) and paper (Tables I and II into paper-results.md
+in the working folder, or --results-md; reasan.eval.paper)."""
 
 from __future__ import annotations
 
@@ -158,8 +158,9 @@ def run_paper(args, argv) -> dict:
                           episode_s=args.episode_s, onnx=args.onnx, progress=_progress, **_model_paths(args))
     print(paper.format_paper(out))
     command = "reasan-play " + " ".join(argv if argv is not None else sys.argv[1:])
-    path = paper.write_results_md(out, args.results_md or paper.DEFAULT_RESULTS_MD, command)
-    print(f"results: {path}")
+    existed = args.results_md.exists()
+    path = paper.write_results_md(out, args.results_md, command)
+    print(f"results: {path}{' (replaced the earlier one)' if existed else ''}")
     return out
 
 
@@ -224,6 +225,10 @@ def main(argv=None) -> None:
     args.seeds_given = args.seeds is not None
     args.seeds = 1 if args.seeds is None else args.seeds
     check_positive(episodes=args.episodes, seeds=args.seeds, robots=args.robots, episode_s=args.episode_s)
+    if args.scenario == "paper" and args.results_md is None:  # checked like a given one, before the work
+        from reasan.eval.paper import DEFAULT_RESULTS_MD
+
+        args.results_md = DEFAULT_RESULTS_MD
     for flag, suffix in (("out", ".json"), ("plot", ".png"), ("video", ".mp4"), ("results_md", ".md"), ("render", ".png")):
         check_output(getattr(args, flag), suffix, "--" + flag.replace("_", "-"))
     if args.scene is not None:

@@ -1,5 +1,6 @@
 """``reasan-play paper``: the paper's Table I (modular ablations in ScaSparse, ScaDense, Maze, DyMaze) and
-Table II (estimator ablations in Hold) with our models, written as markdown beside the paper's numbers (the repository keeps its table in docs/results.md).
+Table II (estimator ablations in Hold) with our models, written as markdown beside the paper's numbers (by default
+paper-results.md in the working folder; the repository keeps its own table in docs/results.md).
 
 Rows and the models they need (under the models folder):
 
@@ -128,14 +129,16 @@ def run_paper(models_dir: Path, episodes: int, seeds: tuple[int, ...], episode_s
 
 
 def _models_used(systems: list[sy.System]) -> dict[str, str]:
+    """{model name (folder/file, never a machine path): "module, sha256 <digest>"} of every model the rows ran."""
     from reasan.artifacts import resolve_model_file, sha256_file
 
-    seen = {}
+    seen, named = set(), {}
     for s in systems:
         for module in ("loco", "shield", "nav", "estimator"):
             path = getattr(s, module)
             if path is None or str(path) in seen:
                 continue
+            seen.add(str(path))
             kind = "estimator" if module == "estimator" else "policy"
             file = None
             for form in ("torch", "onnx"):  # the form the batched evaluation runs first
@@ -144,8 +147,9 @@ def _models_used(systems: list[sy.System]) -> dict[str, str]:
                     break
                 except ReasanError:
                     continue
-            seen[str(path)] = f"{file.name} sha256 {sha256_file(file)[:12]}" if file else "?"
-    return seen
+            name = Path(path).name if file is None else f"{file.parent.name}/{file.name}"
+            named[name] = f"{module}, sha256 {sha256_file(file)}" if file else f"{module}, not found"
+    return named
 
 
 # -- reports ---------------------------------------------------------------------------------------------

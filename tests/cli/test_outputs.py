@@ -112,9 +112,30 @@ def test_every_cli_has_version_and_train_lists_tasks(capsys):
     assert listed.startswith("loco ") and "shield-stage2" in listed and "estimator" in listed
 
 
-def test_paper_writes_into_the_working_folder_by_default():
+def test_paper_writes_where_readme_and_help_say(capsys):
+    """README and --help said docs/results.md while paper-results.md was written in the working folder."""
     from pathlib import Path
 
     from reasan.eval import paper
 
     assert paper.DEFAULT_RESULTS_MD == Path("paper-results.md")
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    line = next(line for line in readme.splitlines() if line.startswith("reasan-play paper"))
+    assert "paper-results.md" in line and "docs/results.md" not in line
+    with pytest.raises(SystemExit):
+        play_cli.main(["--help"])
+    assert "paper-results.md" in capsys.readouterr().out.replace("\n", " ")
+
+
+def test_paper_markdown_names_models_by_sha256_not_machine_paths():
+    from reasan.artifacts import sha256_file
+    from reasan.eval import paper, systems
+    from reasan.paths import MODELS_DIR
+
+    used = paper._models_used(systems.make_systems(["reasan", "rea"], MODELS_DIR))
+    out = {"config": {"date": "today", "episodes": 1, "seeds": [0], "episode_s": {}, "onnx": False},
+           "table_i": {}, "table_ii": {"hold": {}}, "models": used}
+    md = paper.results_markdown(out, "reasan-play paper")
+    assert str(MODELS_DIR) not in md and "/" + MODELS_DIR.parts[1] not in md  # no absolute path at all
+    assert f"- `loco/policy.pt`: loco, sha256 {sha256_file(MODELS_DIR / 'loco' / 'policy.pt')}" in md
+    assert f"- `nav/policy.pt`: nav, sha256 {sha256_file(MODELS_DIR / 'nav' / 'policy.pt')}" in md
