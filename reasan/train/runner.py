@@ -188,8 +188,8 @@ class Trainer:
             if completed >= start:
                 last_path = self.save(completed)
                 self.start_iteration = completed + 1
-                if verbose:
-                    print(f"saved {last_path}")
+                if verbose:  # "it N/M" counts from 1, file names from 0: say so where the two meet
+                    print(f"saved {last_path} (after iteration {completed + 1}; checkpoint names count from 0)")
             if writer is not None:
                 writer.close()
         if self.world_size > 1:
@@ -237,6 +237,9 @@ class Trainer:
             eta_s = min(eta_s, max(max_minutes * 60.0 - elapsed, 0.0))
         if not verbose:
             return
-        print(f"it {it + 1}/{end} | reward {mean_reward:8.2f} | ep_len {mean_length:6.1f} | "
+        # a dash until the first episode ends (there is no mean yet)
+        reward = f"{mean_reward:8.2f}" if rewards_hist else f"{'-':>8}"
+        length = f"{mean_length:6.1f}" if lengths_hist else f"{'-':>6}"
+        print(f"it {it + 1}/{end} | reward {reward} | ep_len {length} | "
               f"{fps:8.0f} steps/s | env-steps {self.total_env_steps:.3e} | "
               f"ETA {datetime.timedelta(seconds=int(eta_s))}", flush=True)

@@ -60,6 +60,8 @@ def test_resume_continues_iterations(trained_run, tmp_path, capsys):
     main(["loco", "--resume", str(run), "--max-iterations", "2", "--device", "cpu"])
     out = capsys.readouterr().out
     assert f"at iteration {ITERS}" in out
+    assert f"it {ITERS + 2}/{ITERS + 2} |" in out  # --max-iterations counted further iterations
+    assert f"saved {run / f'model_{ITERS + 1}.pt'} (after iteration {ITERS + 2}; checkpoint names count from 0)" in out
     latest = latest_checkpoint(run)
     assert latest.name == f"model_{ITERS + 1}.pt"
     ckpt = load_checkpoint(latest)
@@ -150,3 +152,13 @@ def test_load_checkpoint_rejects_foreign_files(tmp_path):
     garbage.write_bytes(b"not a torch file at all")
     with pytest.raises(ReasanError, match="cannot read checkpoint"):
         load_checkpoint(garbage)
+
+
+def test_log_line_shows_a_dash_until_an_episode_ends(tmp_path, capsys):
+    """It printed 'reward nan | ep_len nan' until the first episode ended."""
+    from reasan.cli.train import main
+
+    main(["loco", "--num-envs", "4", "--max-iterations", "1", "--run-dir", str(tmp_path / "run"), "--device", "cpu",
+          "--set", "agent.num_steps_per_env=2", "--set", "env.num_threads=1"])  # 2 steps: no 20 s episode ends
+    line = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("it 1/1"))
+    assert "reward        - | ep_len      - |" in line and "nan" not in line
