@@ -22,8 +22,8 @@ TRAIN_ENVS = 16
 
 @pytest.fixture(scope="session", autouse=True)
 def _scratch_cwd(tmp_path_factory):
-    """Run the session from a scratch folder: MuJoCo appends its instability warnings to ./MUJOCO_LOG.TXT
-    (the NaN tests trigger them) and a CLI without --run-dir would write runs/; neither belongs in the repo."""
+    """Run the session from a scratch folder: a CLI without --run-dir would write runs/, which does not belong
+    in the repo."""
     old = os.getcwd()
     os.chdir(tmp_path_factory.mktemp("cwd"))
     yield

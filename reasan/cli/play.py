@@ -282,10 +282,13 @@ def main(argv=None) -> None:
 
 
 def write_results(args, summary: dict, models: dict) -> None:
-    """--out: strict JSON with the run's seeds and the models (path and sha256) it used."""
+    """--out: strict JSON with the run's seeds, the models (path and sha256) it used and how often MuJoCo warned."""
+    from reasan.sim.mujoco_log import warnings_seen
+
     run = {"scenario": args.scenario, "seed": args.seed, "seeds": args.seeds, "episodes": args.episodes,
            "models_dir": str(args.models_dir or MODELS_DIR),
-           "models": {k: model_record(v) for k, v in models.items() if v is not None}}
+           "models": {k: model_record(v) for k, v in models.items() if v is not None},
+           "mujoco_warnings": warnings_seen()[0]}
     write_json(args.out, {**summary, "run": run})
     print(f"results (JSON): {args.out}")
 

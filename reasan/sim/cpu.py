@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from mujoco import batch as mj_batch
 
+from reasan.sim import mujoco_log
 from reasan.sim.actuator import dc_motor_clip, pd_torque
 from reasan.sim.batched import BatchedSim, PdJoints, contact_sensor_layout
 
@@ -28,6 +29,7 @@ class CpuSim(BatchedSim):
     backend = "cpu"
 
     def __init__(self, model: mujoco.MjModel, num_worlds: int, joints: PdJoints, num_threads: int = 0):
+        mujoco_log.install()  # not ./MUJOCO_LOG.TXT
         self.model = model
         self.num_worlds = num_worlds
         self.device = torch.device("cpu")

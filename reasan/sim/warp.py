@@ -15,6 +15,7 @@ import torch
 
 from reasan.devices import import_warp, require_warp_backend, warp_device
 from reasan.errors import ReasanError
+from reasan.sim import mujoco_log
 from reasan.sim.batched import BatchedSim, PdJoints, contact_sensor_layout
 
 wp = import_warp()  # before anything initialises warp: no banner, no per-module compile lines
@@ -74,6 +75,7 @@ class WarpSim(BatchedSim):
         self.device = require_warp_backend(device)
         self._wp_device = warp_device(self.device)
         wp.init()
+        mujoco_log.install()  # its host-side MuJoCo calls warn into logging, not ./MUJOCO_LOG.TXT
         self.model = model
         self.num_worlds = num_worlds
         self.joints = joints

@@ -141,6 +141,33 @@ def test_instability_reported_again_after_reset(model):
         sim.reset(torch.tensor([0]))
 
 
+def test_mujoco_warnings_go_to_logging_and_the_run_summary_not_the_working_folder(model, tmp_path, monkeypatch,
+                                                                                  caplog, capsys):
+    """MuJoCo wrote MUJOCO_LOG.TXT into the user's working folder whenever a world went unstable."""
+    import logging
+
+    from reasan.cli import user_errors
+    from reasan.sim import mujoco_log
+
+    monkeypatch.chdir(tmp_path)
+
+    @user_errors
+    def run(argv=None):  # a CLI whose run makes two worlds unstable
+        sim = make(model, 3)
+        place_standing(sim, 0.30)
+        sim.qvel[[0, 2]] = float("nan")
+        return sim.step(Q0.expand(3, 12), 4, 3)
+
+    with caplog.at_level(logging.DEBUG, logger="reasan.mujoco"):
+        assert run([]).tolist() == [True, False, True]
+    assert list(tmp_path.iterdir()) == []
+    records = [r for r in caplog.records if r.name == "reasan.mujoco"]
+    assert len(records) == 2 and "Nan, Inf or huge value" in records[0].getMessage()
+    assert [r.levelno for r in records] == [logging.WARNING, logging.DEBUG]  # the first is shown, all are counted
+    assert mujoco_log.warnings_seen()[0] == 2
+    assert capsys.readouterr().out.startswith("MuJoCo warned 2 time(s) (first: Nan, Inf or huge value")
+
+
 def test_inf_qpos_reported_unstable(model):
     sim = make(model, 2)
     place_standing(sim, 0.30)
