@@ -138,13 +138,14 @@ def publish(staged: Path, out_dir: Path, summary: dict) -> dict:
 
 def swap_in(staged: Path, out_dir: Path) -> list[str]:
     """Replace ``out_dir`` by the checked folder ``staged``; return the earlier export's files the new one lacks.
-    Refuses (nothing moved) when ``out_dir`` holds anything no export wrote: the old folder is deleted whole."""
+    The old folder is deleted whole, so one holding anything no export wrote is refused (nothing moved)."""
     out_dir = Path(out_dir)
     dropped: list[str] = []
     if out_dir.is_dir():
         foreign = foreign_entries(out_dir)
         if foreign:  # checked before the work too; this guards the deletion itself
-            raise ReasanError(f"--out {str(out_dir)!r} holds what no export wrote ({', '.join(foreign)}); left as it was")
+            raise ReasanError(f"--out {str(out_dir)!r} holds what no export wrote ({', '.join(foreign)}); "
+                              f"left as it was")
         new_names = {p.name for p in staged.iterdir()}
         dropped = sorted(p.name for p in out_dir.iterdir() if p.name not in new_names)
         old = _previous(out_dir)
