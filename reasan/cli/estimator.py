@@ -17,6 +17,7 @@ from reasan.estimator.model import ESTIMATORS
 from reasan.cli.outputs import check_positive
 from reasan.deploy.model_folder import check_replaceable
 from reasan.devices import torch_device
+from reasan.progress import set_quiet
 from reasan.estimator.trainer import BEST, LAST, EstimatorTrainCfg, EstimatorTrainer, load_estimator_checkpoint
 
 
@@ -36,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-workers", type=int, default=None, help="DataLoader worker processes (default 0)")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--export", type=Path, default=None, metavar="DIR", help="export best.pt to DIR after training")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr (drawn only on a terminal)")
     return p
 
 
@@ -64,6 +66,7 @@ def train_main(argv: list[str]) -> dict:
     """Parse ``argv`` (the options after ``reasan-train estimator``), train, optionally export.
     Returns {"run_dir", "records" (per epoch trained), "export" (summary or None)}."""
     args = build_parser().parse_args(argv)
+    set_quiet(args.quiet)
     cfg = resolve_cfg(args)
     for split in ("train", "val"):
         if not (args.data / split).is_dir():

@@ -16,6 +16,7 @@ from reasan.cli.outputs import add_version, check_output, check_positive, model_
 from reasan.robots.go2 import go2
 from reasan.errors import ReasanError
 from reasan.paths import MODELS_DIR
+from reasan.progress import set_quiet
 
 NAV_SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot", "mesh")
 SCENARIOS = ("walk", "herding", "softchase", "shield-bench", *NAV_SCENARIOS, "paper")
@@ -43,16 +44,23 @@ def print_tour(results, falls: int) -> None:
     print(f"falls: {falls}")
 
 
+def _against(value: float, bar: float | None) -> str:
+    """A figure with the bar it is held to: "0.412 (bar <= 0.20)", or the figure alone where the family has none."""
+    return f"{value:.3f}" if bar is None else f"{value:.3f} (bar <= {bar:.2f})"
+
+
 def print_benchmark(summary: dict) -> None:
-    print(f"{'command family':<18}{'segments':>9}{'lin err m/s':>13}{'yaw err rad/s':>15}{'bar':>6}")
+    print(f"{'command family':<18}{'segments':>9}{'lin err m/s':>22}{'yaw err rad/s':>22}{'verdict':>9}")
     for name, row in summary["families"].items():
-        print(f"{name:<18}{row['segments']:>9}{row['lin_error_m_s']:>13.3f}{row['yaw_error_rad_s']:>15.3f}"
-              f"{'ok' if row['pass'] else 'MISS':>6}")
+        bar_lin, bar_yaw = row["bar_lin_m_s"], row["bar_yaw_rad_s"]
+        print(f"{name:<18}{row['segments']:>9}{_against(row['lin_error_m_s'], bar_lin):>22}"
+              f"{_against(row['yaw_error_rad_s'], bar_yaw):>22}{'ok' if row['pass'] else 'MISS':>9}")
     ground = "" if summary["terrain"] == "flat" else f", {summary['terrain']} terrain"
-    miss = "" if summary["falls_pass"] else "  MISS (bar < 1 %)"
-    print(f"falls: {summary['falls_percent']:.1f} % of {summary['episodes']} episodes of {summary['episode_s']:g} s "
-          f"(randomised dynamics, pushes and sensor noise on{ground}){miss}")
-    print(f"benchmark: {'pass' if summary['pass'] else 'fail'}")
+    verdict = "ok" if summary["falls_pass"] else "MISS"
+    print(f"falls: {summary['falls_percent']:.1f} % (bar < {summary['max_falls_percent']:g} %) of {summary['episodes']} "
+          f"episodes of {summary['episode_s']:g} s (randomised dynamics, pushes and sensor noise on{ground})  {verdict}")
+    print(f"benchmark: {'pass' if summary['pass'] else 'fail'} (pass = every row ok; the bars and where the shipped "
+          f"models stand: README, Shipped models)")
 
 
 def check_terrain_flag(terrain: str | None) -> str:
@@ -92,7 +100,7 @@ def run_shield_scenarios(args) -> dict:
         recorder = VideoRecorder(args.video, policy_hz=1.0 / go2.POLICY_DT_S)
     try:
         results = shield_eval.run_benchmark(policies, bench, SHIELD_SCENARIOS[args.scenario],
-                                            progress=lambda what: print(f"running {what}", flush=True),
+                                            progress=_progress,
                                             frame_callback=recorder and recorder.capture)
     finally:
         if recorder is not None:
@@ -105,7 +113,9 @@ def run_shield_scenarios(args) -> dict:
 
 
 def _progress(what: str) -> None:
-    print(f"running {what}" if "\n" not in what else what, flush=True)
+    from reasan.progress import write
+
+    write(f"running {what}" if "\n" not in what else what)
 
 
 def _model_paths(args) -> dict:
@@ -219,8 +229,10 @@ def main(argv=None) -> None:
                                                              "world 0 of the shield's first seed, each part; navigation "
                                                              "scenarios: world 0 of the first system's first seed)")
     p.add_argument("--out", type=Path, default=None, help="write the results as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr (it is drawn only on a terminal)")
     add_version(p)
     args = p.parse_args(argv)
+    set_quiet(args.quiet)
     args.seeds_given = args.seeds is not None
     args.seeds = 1 if args.seeds is None else args.seeds
     check_positive(episodes=args.episodes, seeds=args.seeds, robots=args.robots, episode_s=args.episode_s)

@@ -42,6 +42,7 @@ from reasan.errors import ReasanError
 from reasan.estimator.dataset import ShardWriter
 from reasan.interface import RAY_CLIP_M
 from reasan.paths import MODELS_DIR, resolve_model_path
+from reasan.progress import bar, set_quiet
 from reasan.raycast.culled import NearObstacles, cast_gt_fan, obstacles_within
 from reasan.raycast.fan import MULTI_ORIGINS_XY_M, fan_origins_w
 from reasan.raycast.mid360 import Mid360, symmetric_noise
@@ -166,11 +167,14 @@ def collect_split(out_dir: Path, split: str, frames: int, num_envs: int, shield,
         f"{'resuming after ' + str(done_before) + ' frames, ' if done_before else ''}seed {session_seed}, "
         f"shield {shield})")
     added, t0, last = 0, time.monotonic(), time.monotonic()
-    with writer:
+    with writer, bar(frames, split, unit="frame", initial=done_before) as frames_bar:
         while done_before + added < frames:
             writer.add(*collector.step())
             added += num_envs
+            frames_bar.update(num_envs)
             now = time.monotonic()
+            if not frames_bar.disable and done_before + added < frames:
+                continue  # the bar shows it; the periodic lines are for logs and the final line for both
             if now - last >= progress_s or done_before + added >= frames:
                 last = now
                 rate = added / max(now - t0, 1e-9)
@@ -197,12 +201,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--frames-per-shard", type=int, default=8192)
     p.add_argument("--num-threads", type=int, default=0, help="MuJoCo threads (default 0 = all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr (drawn only on a terminal)")
     return p
 
 
 def collect_main(argv: list[str]) -> list[dict]:
     """Parse ``argv`` (the options after ``reasan-train estimator --collect``) and collect train, then val."""
     args = build_parser().parse_args(argv)
+    set_quiet(args.quiet)
     val_frames = args.frames // 10 if args.val_frames is None else args.val_frames
     if args.frames < 0 or val_frames < 0:
         raise ReasanError(f"--frames and --val-frames must be >= 0, got {args.frames} and {val_frames}")

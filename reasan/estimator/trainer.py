@@ -27,6 +27,7 @@ from reasan.errors import ReasanError
 from reasan.estimator.loss import conservative_loss, huber_loss
 from reasan.estimator.model import build_estimator
 from reasan.interface import GRID_RANGE_M
+from reasan.progress import bar
 from reasan.train.checkpoint import save_atomic
 
 CHECKPOINT_FORMAT = "reasan-estimator-checkpoint"
@@ -181,11 +182,13 @@ class EstimatorTrainer:
 
     def train_epoch(self, epoch: int, progress_every_s: float | None = None) -> float:
         """One pass over the training data; the mean training loss (the variant's loss). With
-        progress_every_s, a progress line (batch, running loss, epoch ETA) at most that often."""
+        progress_every_s, a progress bar on a terminal (reasan.progress), else a line (batch, running loss, epoch ETA)
+        at most that often."""
         self.model.train()
         total, count = torch.zeros((), device=self.device), 0
         loader = self._loader(self.train_data, True, epoch)
         started = last_print = time.time()
+        batches = bar(len(loader), f"epoch {epoch + 1}", unit="batch", disable=progress_every_s is None)
         for batch, (grid, imu, rays) in enumerate(loader, start=1):
             grid, imu, rays = (x.to(self.device, non_blocking=True) for x in (grid, imu, rays))
             loss = self.loss_fn(self.model(grid, imu), rays)
@@ -195,12 +198,16 @@ class EstimatorTrainer:
             self.optimizer.step()
             total += loss.detach() * len(rays)
             count += len(rays)
+            batches.update()
+            if not batches.disable and batch % 20 == 0:  # float() waits for the device: not every batch
+                batches.set_postfix_str(f"loss {float(total) / count:.4f}", refresh=False)
             now = time.time()
-            if progress_every_s is not None and now - last_print >= progress_every_s:
+            if batches.disable and progress_every_s is not None and now - last_print >= progress_every_s:
                 last_print = now
                 eta_s = (now - started) / batch * (len(loader) - batch)
                 print(f"  epoch {epoch + 1} batch {batch}/{len(loader)} | loss {float(total) / count:.4f} | "
                       f"epoch ETA {datetime.timedelta(seconds=int(eta_s))}", flush=True)
+        batches.close()
         self.scheduler.step()
         return float(total) / max(count, 1)
 

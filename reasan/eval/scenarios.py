@@ -53,6 +53,7 @@ import torch
 from reasan.errors import ReasanError
 from reasan.eval.batched_estimator import BatchedEstimator
 from reasan.eval.metrics import episode_metrics, summarize_finite_seeds
+from reasan.progress import bar, sim_bar
 from reasan.eval.scene_batch import SceneBatch, goal_command, rotate_xy, scene_batch
 from reasan.eval.scene_rays import SceneRays
 from reasan.eval.systems import ScenarioCfg, System, check_cfg
@@ -342,8 +343,10 @@ class ScenarioWorlds:
         return unstable.cpu()
 
     # -- the episode -------------------------------------------------------------------------------------
-    def run(self, frame_callback: Callable | None = None, trace: bool = True, stop_early: bool = True) -> dict:
-        """Run the episode time; per-world results (tensors / lists) and the world-0 trace."""
+    def run(self, frame_callback: Callable | None = None, trace: bool = True, stop_early: bool = True,
+            on_step: Callable[[float], object] | None = None) -> dict:
+        """Run the episode time; per-world results (tensors / lists) and the world-0 trace. ``on_step(dt)`` runs
+        after every step (a progress bar)."""
         cfg, sc, n = self.cfg, self.scene, self.num_envs
         steps = int(round(cfg.duration_s / self.step_dt))
         refresh = max(int(round(cfg.pool_refresh_s / self.step_dt)), 1)
@@ -425,6 +428,8 @@ class ScenarioWorlds:
                 active &= ~(broke | end | reached)
             if frame_callback is not None:
                 frame_callback(self)
+            if on_step is not None:
+                on_step(self.step_dt)
             if stop_early and not bool(active.any()):
                 break
         if sc.name == "hold" or multi:
@@ -470,16 +475,20 @@ def run_scenario(cfg: ScenarioCfg, systems: list[System], progress: Callable[[st
                                    if k not in ("label",)} for s in systems}
     result = {"config": config, "scenario": cfg.scenario, "systems": {}, "traces": {}}
     multi = cfg.scenario == "multirobot"
-    for i, system in enumerate(systems):
-        per_seed = []
-        for j, seed in enumerate(cfg.seeds):
-            if progress is not None:
-                progress(f"{cfg.scenario} / {system.label} / seed {seed}")
-            worlds = ScenarioWorlds(cfg, system, seed)
-            callback = frame_callback if i == 0 and j == 0 else None
-            r = worlds.run(frame_callback=callback, trace=keep_trace and j == 0, stop_early=callback is None)
-            per_seed.append(episode_metrics(r, worlds.step_dt, multi))
-            if j == 0 and r["trace"] is not None:
-                result["traces"][system.label] = r["trace"]
-        result["systems"][system.label] = summarize_finite_seeds(per_seed)
+    with bar(len(systems) * len(cfg.seeds), cfg.scenario, unit="run") as runs:
+        for i, system in enumerate(systems):
+            per_seed = []
+            for j, seed in enumerate(cfg.seeds):
+                if progress is not None:
+                    progress(f"{cfg.scenario} / {system.label} / seed {seed}")
+                worlds = ScenarioWorlds(cfg, system, seed)
+                callback = frame_callback if i == 0 and j == 0 else None
+                with sim_bar(cfg.duration_s, f"{system.label} / seed {seed}") as sim:
+                    r = worlds.run(frame_callback=callback, trace=keep_trace and j == 0, stop_early=callback is None,
+                                   on_step=sim.update)
+                runs.update()
+                per_seed.append(episode_metrics(r, worlds.step_dt, multi))
+                if j == 0 and r["trace"] is not None:
+                    result["traces"][system.label] = r["trace"]
+            result["systems"][system.label] = summarize_finite_seeds(per_seed)
     return result

@@ -32,6 +32,7 @@ from reasan.deploy.model_check import check_model
 from reasan.deploy.policy import Policy
 from reasan.errors import ReasanError
 from reasan.eval import metrics
+from reasan.progress import bar, sim_bar
 from reasan.policies.frozen import load_frozen
 from reasan.scene.motion import MotionCfg
 from reasan.tasks.bodies import loco_policy_path
@@ -190,7 +191,9 @@ def rollout(env: ShieldEnv, shield: Policy, duration_s: float, hold_commands: to
     reasons: dict[str, torch.Tensor] = {}
     steps = torch.zeros(n, dtype=torch.long)
     lin_sum, yaw_sum = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.float64)
+    sim = sim_bar(duration_s, "simulating")
     for _ in range(int(round(duration_s / env.step_dt))):
+        sim.update(env.step_dt)
         proprio, rays = env.proprio_obs(noise=False), env.ray_obs(noise=False)
         action = shield.act(proprio, rays).to(env.device)
         diff = (action.cpu() - proprio[:, COMMAND_SLICE].cpu()).double()
@@ -218,6 +221,7 @@ def rollout(env: ShieldEnv, shield: Policy, duration_s: float, hold_commands: to
             frame_callback(env)
         if not bool(active.any()):
             break
+    sim.close()
     return Rollout(contact, terminated, unstable, steps, env.step_dt, lin_sum, yaw_sum, reasons)
 
 
@@ -278,16 +282,18 @@ def run_benchmark(shields: dict[str, Policy], bench: ShieldBenchCfg, scenarios=S
     check_loco(bench.loco_model)
     config = json.loads(json.dumps(asdict(bench)))  # tuples -> lists: the dict equals its JSON round trip
     results: dict = {"config": {**config, "policies": list(shields), "scenarios": list(scenarios)}}
-    for name in scenarios:
-        results[name] = {}
-        for i, (label, policy) in enumerate(shields.items()):
-            per_seed = []
-            for j, seed in enumerate(bench.seeds):
-                if progress is not None:
-                    progress(f"{name} / {label} / seed {seed}")
-                callback = frame_callback if i == 0 and j == 0 else None
-                per_seed.append(run_scenario(name, policy, bench, seed, frame_callback=callback))
-            results[name][label] = metrics.summarize_seeds(per_seed)
+    with bar(len(scenarios) * len(shields) * len(bench.seeds), "shield benchmark", unit="run") as runs:
+        for name in scenarios:
+            results[name] = {}
+            for i, (label, policy) in enumerate(shields.items()):
+                per_seed = []
+                for j, seed in enumerate(bench.seeds):
+                    if progress is not None:
+                        progress(f"{name} / {label} / seed {seed}")
+                    callback = frame_callback if i == 0 and j == 0 else None
+                    per_seed.append(run_scenario(name, policy, bench, seed, frame_callback=callback))
+                    runs.update()
+                results[name][label] = metrics.summarize_seeds(per_seed)
     return results
 
 

@@ -10,6 +10,7 @@ import torch
 
 from reasan.deploy.policy import Policy
 from reasan.errors import ReasanError
+from reasan.progress import sim_bar
 from reasan.tasks.loco import LocoEnv
 from reasan.tasks.loco_cfg import LocoEnvCfg
 from reasan.tasks.loco_rough import LocoRoughEnv, LocoRoughEnvCfg
@@ -84,6 +85,7 @@ def run_tour(policy: Policy, segments=WALK_TOUR, seed: int = 0, frame_callback=N
     check_policy(policy, env)
     policy.reset()
     results, falls = [], 0
+    sim = sim_bar(total_s, "walk tour")
     for seg in segments:
         obs = env.set_commands(torch.tensor([seg.command]))
         n_steps = int(round(seg.duration_s / env.step_dt))
@@ -91,6 +93,7 @@ def run_tour(policy: Policy, segments=WALK_TOUR, seed: int = 0, frame_callback=N
         vel_sum, lin_err, yaw_err, count = torch.zeros(3), 0.0, 0.0, 0
         for k in range(n_steps):
             obs, _, dones, _ = env.step(policy.act(obs["actor"]))
+            sim.update(env.step_dt)
             if frame_callback is not None:
                 frame_callback(env)
             if bool(dones[0]):
@@ -107,6 +110,7 @@ def run_tour(policy: Policy, segments=WALK_TOUR, seed: int = 0, frame_callback=N
         count = max(count, 1)
         mean = tuple(float(v) for v in vel_sum / count)
         results.append(TrackingResult(seg.name, seg.command, mean, lin_err / count, yaw_err / count))
+    sim.close()
     return results, falls
 
 
@@ -140,6 +144,7 @@ def run_benchmark(policy: Policy, episodes: int = 100, episode_s: float = 20.0, 
     lin_err = {n: [] for n in names}
     yaw_err = {n: [] for n in names}
     fell = torch.zeros(episodes, dtype=torch.bool)
+    sim = sim_bar(n_seg * segment_s, f"walk benchmark ({episodes} robots)")
     for _ in range(n_seg):
         cat = torch.randint(0, len(names), (episodes,), generator=gen)
         u = torch.rand(episodes, 2, generator=gen)
@@ -148,6 +153,7 @@ def run_benchmark(policy: Policy, episodes: int = 100, episode_s: float = 20.0, 
         acc_lin, acc_yaw = torch.zeros(episodes), torch.zeros(episodes)
         for k in range(seg_steps):
             obs, _, dones, extras = env.step(policy.act(obs["actor"]))
+            sim.update(env.step_dt)
             if bool(dones.any()):
                 fell |= dones & ~extras["time_outs"]
                 policy.reset(dones)
@@ -159,14 +165,16 @@ def run_benchmark(policy: Policy, episodes: int = 100, episode_s: float = 20.0, 
         for i in valid.nonzero().squeeze(-1).tolist():
             lin_err[names[cat[i]]].append(float(acc_lin[i]) / (seg_steps - settle))
             yaw_err[names[cat[i]]].append(float(acc_yaw[i]) / (seg_steps - settle))
+    sim.close()
     table = {}
     for n in names:
         lin = sum(lin_err[n]) / len(lin_err[n]) if lin_err[n] else float("nan")
         yaw = sum(yaw_err[n]) / len(yaw_err[n]) if yaw_err[n] else float("nan")
         bar_lin, bar_yaw = BARS[n]
         ok = (bar_lin is None or lin <= bar_lin) and (bar_yaw is None or yaw <= bar_yaw)
-        table[n] = {"segments": len(lin_err[n]), "lin_error_m_s": lin, "yaw_error_rad_s": yaw, "pass": bool(ok)}
+        table[n] = {"segments": len(lin_err[n]), "lin_error_m_s": lin, "yaw_error_rad_s": yaw,
+                    "bar_lin_m_s": bar_lin, "bar_yaw_rad_s": bar_yaw, "pass": bool(ok)}
     falls_percent = 100.0 * float(fell.float().mean())
     return {"episodes": episodes, "episode_s": episode_s, "terrain": terrain, "falls_percent": falls_percent,
-            "falls_pass": falls_percent < MAX_FALLS_PERCENT,
+            "max_falls_percent": MAX_FALLS_PERCENT, "falls_pass": falls_percent < MAX_FALLS_PERCENT,
             "pass": falls_percent < MAX_FALLS_PERCENT and all(row["pass"] for row in table.values()), "families": table}

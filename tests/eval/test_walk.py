@@ -105,3 +105,19 @@ def test_run_benchmark_on_rough_terrain(exported):
     assert summary["terrain"] == "rough" and set(summary["families"]) == set(EVAL_CATEGORIES)
     counted = sum(row["segments"] for row in summary["families"].values())
     assert counted == round(episodes * (1 - summary["falls_percent"] / 100))
+
+
+def test_the_benchmark_prints_each_figure_beside_its_bar(exported, capsys):
+    from reasan.cli.play import print_benchmark
+
+    episodes = 2
+    policy = TorchOnnxPolicy(exported / "policy.onnx", batch=episodes)
+    summary = run_benchmark(policy, episodes=episodes, episode_s=2.0, segment_s=2.0, seed=0)
+    assert {n: (row["bar_lin_m_s"], row["bar_yaw_rad_s"]) for n, row in summary["families"].items()} == walk.BARS
+    assert summary["max_falls_percent"] == walk.MAX_FALLS_PERCENT
+    print_benchmark(summary)
+    out = capsys.readouterr().out
+    rows = {line.split("  ")[0]: line for line in out.splitlines()}
+    assert "(bar <= 0.15)" in rows["walk |v|<=1.5"] and "(bar <= 0.20)" in rows["yaw |wz|<=2"]
+    assert "(bar <= 0.30)" in rows["forward 2.5"]
+    assert f"(bar < {walk.MAX_FALLS_PERCENT:g} %)" in out and "README" in out
