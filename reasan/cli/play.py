@@ -95,9 +95,10 @@ def run_shield_scenarios(args) -> dict:
     policies = {shield_eval.REA: shield, shield_eval.PASS_THROUGH: shield_eval.PassThrough(args.episodes)}
     recorder = None
     if args.video is not None:
+        from reasan.eval import captions
         from reasan.eval.video import VideoRecorder
 
-        recorder = VideoRecorder(args.video, policy_hz=1.0 / go2.POLICY_DT_S)
+        recorder = VideoRecorder(args.video, policy_hz=1.0 / go2.POLICY_DT_S, caption=captions.shield)
     try:
         results = shield_eval.run_benchmark(policies, bench, SHIELD_SCENARIOS[args.scenario],
                                             progress=_progress,
@@ -138,9 +139,10 @@ def run_nav_scenario(args) -> dict:
     systems = scenario_systems.make_systems(args.modules.split(","), args.models_dir, rays=args.rays, **_model_paths(args))
     recorder = None
     if args.video is not None:
+        from reasan.eval import captions
         from reasan.eval.video import VideoRecorder
 
-        recorder = VideoRecorder(args.video, policy_hz=1.0 / go2.POLICY_DT_S)
+        recorder = VideoRecorder(args.video, policy_hz=1.0 / go2.POLICY_DT_S, caption=captions.scenario)
     try:
         result = scenarios.run_scenario(cfg, systems, progress=_progress, frame_callback=recorder and recorder.capture)
     finally:
@@ -271,9 +273,10 @@ def main(argv=None) -> None:
         policy = load_policy(path, batch=1)
         recorder = None
         if args.video is not None:
+            from reasan.eval import captions
             from reasan.eval.video import VideoRecorder
 
-            recorder = VideoRecorder(args.video, policy_hz=1.0 / go2.POLICY_DT_S)
+            recorder = VideoRecorder(args.video, policy_hz=1.0 / go2.POLICY_DT_S, caption=captions.walk)
         try:
             results, falls = walk.run_tour(policy, seed=args.seed, frame_callback=recorder and recorder.capture,
                                            terrain=terrain)

@@ -105,7 +105,9 @@ def render_mesh_scene(path: Path, route: int = 0, size_px: int = 800) -> np.ndar
     spawn = np.asarray(pick.spawn_xy_m) if pick else center
     goal = np.asarray(pick.goal_xy_m) if pick else None
     yaw = float(np.arctan2(*(goal - spawn)[::-1])) if pick else 0.0
-    return render_scene(ObstacleLayout.empty(1, 1), view, spawn.tolist(), yaw, goal, mesh=scene)
+    img = render_scene(ObstacleLayout.empty(1, 1), view, spawn.tolist(), yaw, goal, mesh=scene)
+    return _with_legend(img, view, f"{Path(path).stem} (route {route % max(len(file.routes), 1)})", goal=pick is not None,
+                        guidance=False, dynamic=False)
 
 
 def render(name: str, seed: int = 0, size_px: int = 800) -> np.ndarray:
@@ -124,4 +126,19 @@ def render(name: str, seed: int = 0, size_px: int = 800) -> np.ndarray:
     if scene.guidance is not None and scene.name in ("maze", "dymaze"):
         center = np.zeros(2)
     view = View(tuple(float(c) for c in center), scene.view_side_m, size_px)
-    return render_scene(scene.layout, view, scene.spawn_xy.tolist(), yaw, scene.goal_xy, scene.guidance)
+    img = render_scene(scene.layout, view, scene.spawn_xy.tolist(), yaw, scene.goal_xy, scene.guidance)
+    return _with_legend(img, view, f"{name} (seed {seed})", goal=scene.goal_xy is not None,
+                        guidance=scene.guidance is not None, dynamic=bool(scene.layout.dynamic.any()))
+
+
+def _with_legend(img: np.ndarray, view, title: str, goal: bool, guidance: bool, dynamic: bool) -> np.ndarray:
+    """The colour key of what the picture shows, and its scale."""
+    from reasan.eval.annotate import legend
+    from reasan.eval.topdown import COLORS
+
+    entries = [(COLORS["robot"], "robot (arrow: heading)"), (COLORS["static"], "static obstacle")]
+    entries += [(COLORS["dynamic"], "moving obstacle (start pose)")] * dynamic
+    entries += [(COLORS["goal"], "goal")] * goal
+    entries += [(COLORS["ray"], "180 rays, 3 m range"), (COLORS["ray_hit"], "ray hit")]
+    entries += [(COLORS["guide"], "guidance: path to the goal")] * guidance
+    return legend(img, view, title, entries)

@@ -12,8 +12,13 @@ from reasan.raycast.fan import cast_fan, fan_origins_w, normalized_rays
 from reasan.scene.guidance import GuidanceField
 from reasan.scene.layouts import ObstacleLayout
 
-COLORS = {"floor": (236, 236, 232), "static": (70, 70, 80), "dynamic": (220, 110, 40), "ray": (60, 150, 230),
-          "ray_hit": (200, 40, 40), "robot": (20, 120, 60), "goal": (230, 180, 0), "guide": (150, 150, 150)}
+COLORS = {"floor": (236, 236, 232), "static": (70, 70, 80), "dynamic": (220, 110, 40), "ray": (150, 195, 240),
+          "ray_hit": (200, 40, 40), "robot": (20, 120, 60), "goal": (230, 180, 0), "guide": (165, 165, 165),
+          "outline": (255, 255, 255), "goal_outline": (60, 40, 0)}
+MARKER_MIN_PX = 7
+"""Smallest radius of the robot and goal markers: in a 70 m maze their true size is two or three pixels."""
+GUIDE_MIN_PX = 18
+"""Guidance arrows are drawn on every k-th cell so that each is at least this long (with a readable head)."""
 
 
 @dataclass
@@ -49,9 +54,18 @@ def _line(img: np.ndarray, view: View, a: np.ndarray, b: np.ndarray, color, widt
             img[r, c] = color
 
 
-def _disc(img: np.ndarray, view: View, center: np.ndarray, radius_m: float, color) -> None:
+def _arrow(img: np.ndarray, view: View, a: np.ndarray, b: np.ndarray, color, width: int = 1) -> None:
+    """A line from a to b with a head at b (its barbs a third of the length, 30 degrees off the shaft)."""
+    _line(img, view, a, b, color, width)
+    back = (a - b) / 3.0
+    for turn in (math.pi / 6, -math.pi / 6):
+        c, s = math.cos(turn), math.sin(turn)
+        _line(img, view, b, b + np.array([c * back[0] - s * back[1], s * back[0] + c * back[1]]), color, width)
+
+
+def _disc(img: np.ndarray, view: View, center: np.ndarray, radius_m: float, color, min_px: float = 0.0) -> None:
     p = view.to_px(center)
-    rad = radius_m * view.size_px / view.side_m
+    rad = max(radius_m * view.size_px / view.side_m, min_px)
     rr, cc = np.ogrid[:img.shape[0], :img.shape[1]]
     img[(rr - p[0]) ** 2 + (cc - p[1]) ** 2 <= rad ** 2] = color
 
@@ -92,10 +106,13 @@ def render_scene(layout: ObstacleLayout, view: View, robot_xy=(0.0, 0.0), robot_
         ox, oy = guidance.origin_xy_m
         centres = np.stack(np.meshgrid(ox + (np.arange(w) + 0.5) * step, oy + (np.arange(h) + 0.5) * step), -1)
         centres = centres.reshape(-1, 2)
+        every = max(1, math.ceil(GUIDE_MIN_PX / (step * view.size_px / view.side_m)))
+        centres = centres.reshape(h, w, 2)[::every, ::every].reshape(-1, 2)
         dirs = guidance.lookup(torch.as_tensor(centres, dtype=torch.float32)).numpy()
+        length = 0.6 * every * step
         for c, d in zip(centres, dirs):
             if np.abs(d).sum() > 0:
-                _line(img, view, c - 0.25 * step * d, c + 0.3 * step * d, COLORS["guide"])
+                _arrow(img, view, c - 0.5 * length * d, c + 0.5 * length * d, COLORS["guide"])
     robot = np.asarray(robot_xy, dtype=np.float32)
     if rays:
         base = torch.tensor([[robot[0], robot[1], 0.3]])
@@ -115,9 +132,14 @@ def render_scene(layout: ObstacleLayout, view: View, robot_xy=(0.0, 0.0), robot_
             _line(img, view, robot, end, COLORS["ray"])
             if d < 3.0:
                 _disc(img, view, end, 0.03, COLORS["ray_hit"])
+    px_m = view.side_m / view.size_px
     if goal_xy is not None:
-        _disc(img, view, np.asarray(goal_xy, dtype=np.float32), 0.25, COLORS["goal"])
-    _disc(img, view, robot, 0.22, COLORS["robot"])
-    heading = robot + 0.45 * np.array([math.cos(robot_yaw_rad), math.sin(robot_yaw_rad)])
-    _line(img, view, robot, heading, COLORS["robot"], width=3)
+        goal = np.asarray(goal_xy, dtype=np.float32)
+        _disc(img, view, goal, 0.25 + 2 * px_m, COLORS["goal_outline"], MARKER_MIN_PX + 2)
+        _disc(img, view, goal, 0.25, COLORS["goal"], MARKER_MIN_PX)
+    _disc(img, view, robot, 0.22 + 2 * px_m, COLORS["outline"], MARKER_MIN_PX + 2)
+    _disc(img, view, robot, 0.22, COLORS["robot"], MARKER_MIN_PX)
+    nose = max(0.45, 2.5 * MARKER_MIN_PX * px_m)
+    _arrow(img, view, robot, robot + nose * np.array([math.cos(robot_yaw_rad), math.sin(robot_yaw_rad)]),
+           COLORS["robot"], width=3)
     return img
