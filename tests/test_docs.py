@@ -50,3 +50,25 @@ def test_every_image_exists_and_every_picture_is_shown():
     assert not unshown, f"docs/scenes/ holds pictures docs/scenarios.md does not show: {unshown}"
     scene_pictures = [n for n in SCENES if f"scenes/{n}.png" not in shown]
     assert not scene_pictures, f"no picture of the scenes {scene_pictures}"
+
+
+GPU_ATTEMPT_WORDING = re.compile(r"could be (had|started)|device-minutes?|nvidia-h[12]00|\btries\b|failed starts?|"
+                                 r"start attempts?|this session", re.IGNORECASE)
+"""How the documents once spoke of getting a GPU machine: a library's reader needs what trained each model instead."""
+
+
+def test_the_documents_speak_of_the_library_not_of_getting_machines():
+    files = [DOCS.parent / "README.md", *sorted(DOCS.glob("*.md"))]
+    found = [f"{p.name}: {m.group(0)!r}" for p in files for m in GPU_ATTEMPT_WORDING.finditer(p.read_text("utf-8"))]
+    assert not found, f"wording about getting GPU machines: {found}"
+
+
+def test_the_training_log_and_the_readme_name_each_shipped_models_hardware():
+    log = (DOCS / "training-log.md").read_text("utf-8")
+    assert "| 0 |" not in log, "the training log lists a job that trained nothing"
+    assert "2-core x86_64" in log
+    readme = (DOCS.parent / "README.md").read_text("utf-8")
+    table = readme[readme.index("### Shipped models"):readme.index("#### What the verdicts mean")]
+    assert "| module | hardware |" in table
+    for module in ("loco", "shield", "nav", "estimator", "estimator-main", "estimator-fast"):
+        assert f"| `{module}` | 2-core CPU" in table, f"README's models table gives no hardware for {module}"
