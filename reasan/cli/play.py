@@ -88,11 +88,11 @@ def run_shield_scenarios(args) -> dict:
         raise ReasanError(f"--episodes and --seeds must be at least 1 (got {args.episodes} and {args.seeds})")
     loco = args.loco or MODELS_DIR / "loco"
     shield_eval.check_loco(loco)
-    shield = shield_eval.load_shield(args.shield or MODELS_DIR / "shield", batch=args.episodes)
+    policies = shield_eval.make_rows((args.modules or "rea,pass-through").split(","), args.episodes,
+                                     args.shield or MODELS_DIR / "shield", loco)
     args.loco, args.shield = loco, args.shield or MODELS_DIR / "shield"  # recorded in --out
     bench = shield_eval.ShieldBenchCfg(episodes=args.episodes, seeds=tuple(range(args.seed, args.seed + args.seeds)),
                                        loco_model=str(loco))
-    policies = {shield_eval.REA: shield, shield_eval.PASS_THROUGH: shield_eval.PassThrough(args.episodes)}
     recorder = None
     if args.video is not None:
         from reasan.eval import captions
@@ -109,7 +109,7 @@ def run_shield_scenarios(args) -> dict:
     results["config"]["shield"] = str(args.shield or MODELS_DIR / "shield")
     print(shield_eval.format_results(results))
     if recorder is not None:
-        print(f"video (world 0, {shield_eval.REA}, first seed): {args.video}")
+        print(f"video (world 0, {next(iter(policies))}, first seed): {args.video}")
     return results
 
 
@@ -136,7 +136,7 @@ def run_nav_scenario(args) -> dict:
         from reasan.eval.scene_batch import mesh_routes
 
         mesh_routes(cfg, 1)
-    systems = scenario_systems.make_systems(args.modules.split(","), args.models_dir, rays=args.rays, **_model_paths(args))
+    systems = scenario_systems.make_systems((args.modules or "reasan").split(","), args.models_dir, rays=args.rays, **_model_paths(args))
     recorder = None
     if args.video is not None:
         from reasan.eval import captions
@@ -213,9 +213,12 @@ def main(argv=None) -> None:
                                                                  "checkpoint or folder; default models/estimator)")
     p.add_argument("--models-dir", type=Path, default=None, help="navigation scenarios, paper: where loco/, shield/, "
                                                                   "nav/, estimator/ live (default models)")
-    p.add_argument("--modules", default="reasan", help="navigation scenarios: comma-separated systems: reasan "
-                                                        "(nav+shield+loco), rea (shield with the goal direction as "
-                                                        "command), pass-through (goal direction to loco), end2end")
+    p.add_argument("--modules", default=None, help="navigation scenarios: comma-separated systems: reasan "
+                                                    "(nav+shield+loco, the default), rea (shield with the goal "
+                                                    "direction as command), cbf (the barrier filter over the rays, no "
+                                                    "learning, instead of the shield), pass-through (goal direction "
+                                                    "to loco), end2end; shield benchmarks: rows rea, pass-through "
+                                                    "(the default pair), cbf, expert (privileged)")
     p.add_argument("--rays", default="gt", choices=("gt", "estimator"), help="navigation scenarios: ground-truth "
                                                                              "rays or the estimator on Mid-360 grids")
     p.add_argument("--onnx", action="store_true", help="navigation scenarios: one ONNX pipeline per world instead of "

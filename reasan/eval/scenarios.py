@@ -56,7 +56,7 @@ from reasan.eval.metrics import episode_metrics, summarize_finite_seeds
 from reasan.progress import bar, sim_bar
 from reasan.eval.scene_batch import SceneBatch, goal_command, rotate_xy, scene_batch
 from reasan.eval.scene_rays import SceneRays
-from reasan.eval.systems import ScenarioCfg, System, check_cfg
+from reasan.eval.systems import CBF, ScenarioCfg, System, check_cfg
 from reasan.interface import NUM_RAYS
 from reasan.robots.go2 import go2
 from reasan.scene.layouts import ObstacleLayout
@@ -125,12 +125,19 @@ class ScenarioWorlds:
         self.nav = None
         self.estimator = None
         if cfg.onnx:
+            if system.label == CBF:
+                raise ReasanError("the CBF row has no ONNX model: run it without --onnx")
             self.pipelines = [self._pipeline() for _ in range(n)]
         else:
-            if system.shield is not None:
+            if system.shield is not None or system.label == CBF:
                 from reasan.tasks.shielded_body import ShieldedBody
 
-                self.body = ShieldedBody(self.inner, system.shield, n, loco_model=system.loco)
+                shield = system.shield
+                if system.label == CBF:
+                    from reasan.experts.ray_cbf import RayCbfShield
+
+                    shield = RayCbfShield.for_loco(n, system.loco)
+                self.body = ShieldedBody(self.inner, shield, n, loco_model=system.loco)
             if system.top == "nav":
                 self.nav = self._load_nav(system.nav, n)
             if cfg.rays == "estimator" and system.estimator is not None:

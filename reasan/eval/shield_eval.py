@@ -43,7 +43,9 @@ MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 DEFAULT_SHIELD = MODELS_DIR / "shield"
 DEFAULT_LOCO = MODELS_DIR / "loco"
 SCENARIOS = ("herding", "softchase", "free_space")
-REA, PASS_THROUGH = "REA", "pass-through"
+REA, PASS_THROUGH, CBF, EXPERT = "REA", "pass-through", "CBF, no learning", "expert (privileged)"
+ROWS = {"rea": REA, "pass-through": PASS_THROUGH, "cbf": CBF, "expert": EXPERT}
+"""--modules names of the shield benchmark -> row labels."""
 COMMAND_SLICE = slice(6, 9)
 """Where the input command sits in the shield's proprio observation."""
 
@@ -100,6 +102,33 @@ def load_shield(path: Path | None, batch: int) -> Policy:
                           f"or train one (reasan-train shield, then shield-stage2 --resume) and export it with "
                           f"reasan-export RUN --out models/shield")
     return load_frozen(path, "shield", batch, slot="the shield benchmark")
+
+
+def make_rows(names: list[str], batch: int, shield_model: Path | None, loco_model) -> dict[str, Policy]:
+    """The benchmark's rows by --modules name (ROWS): the learned shield, the pass-through baseline, the barrier
+    filter over the rays (reasan.experts.ray_cbf) and the privileged expert (reasan.experts.teacher)."""
+    from reasan.experts.ray_cbf import RayCbfShield
+    from reasan.experts.teacher import PrivilegedShield
+
+    rows: dict[str, Policy] = {}
+    for name in names:
+        key = name.strip().lower()
+        if key not in ROWS:
+            raise ReasanError(f"unknown shield benchmark row {name!r}; valid --modules: {', '.join(ROWS)}")
+        label = ROWS[key]
+        if label in rows:
+            continue
+        if label == REA:
+            rows[label] = load_shield(shield_model, batch)
+        elif label == PASS_THROUGH:
+            rows[label] = PassThrough(batch)
+        elif label == CBF:
+            rows[label] = RayCbfShield.for_loco(batch, loco_model)
+        else:
+            rows[label] = PrivilegedShield(batch)
+    if not rows:
+        raise ReasanError(f"--modules is empty; valid for the shield benchmark: {', '.join(ROWS)}")
+    return rows
 
 
 def check_loco(loco_model: str | Path) -> None:

@@ -11,9 +11,9 @@ from reasan.paths import MODELS_DIR, resolve_model_path
 SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot", "mesh")
 EPISODE_S = {"scasparse": 15.0, "scadense": 15.0, "maze": 30.0, "dymaze": 30.0, "hold": 15.0, "multirobot": 30.0,
              "mesh": 40.0}
-REASAN, REA, PASS_THROUGH, END2END = "REASAN", "REA", "pass-through", "End2End"
+REASAN, REA, PASS_THROUGH, END2END, CBF = "REASAN", "REA", "pass-through", "End2End", "CBF, no learning"
 MODULE_NAMES = {"reasan": REASAN, "rea": REA, "pass-through": PASS_THROUGH, "passthrough": PASS_THROUGH,
-                "end2end": END2END}
+                "end2end": END2END, "cbf": CBF}
 """--modules names (case-insensitive) -> system labels."""
 RAY_SOURCES = ("gt", "estimator")
 STATIC_RAYS = ("auto", "bvh", "primitives")
@@ -110,11 +110,11 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
     for name in modules:
         label = MODULE_NAMES.get(str(name).strip().lower())
         if label is None:
-            raise ReasanError(f"unknown module set {name!r}; valid --modules: reasan, rea, pass-through, end2end")
+            raise ReasanError(f"unknown module set {name!r}; valid --modules: reasan, rea, cbf, pass-through, end2end")
         if label not in labels:
             labels.append(label)
     if not labels:
-        raise ReasanError("--modules is empty; valid: reasan, rea, pass-through, end2end")
+        raise ReasanError("--modules is empty; valid: reasan, rea, cbf, pass-through, end2end")
     loco_path = require("loco", loco or models_dir / "loco", "every system", "--loco")
     systems = []
     for label in labels:
@@ -124,7 +124,7 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
             raise ReasanError(f"End2End: {where} this version has no end-to-end task that trains or runs one "
                               f"(`reasan-train --help` lists the tasks); run reasan, rea or pass-through")
         est = None
-        if rays == "estimator" and label != PASS_THROUGH:
+        if rays == "estimator" and label not in (PASS_THROUGH,):
             est = require("estimator", estimator or models_dir / "estimator", f"--rays estimator ({label})",
                           "--estimator")
         if label == REASAN:
@@ -134,8 +134,8 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
         elif label == REA:
             systems.append(System(label, "goal", loco_path,
                                   require("shield", shield or models_dir / "shield", "REA", "--shield"), None, est))
-        else:
-            systems.append(System(label, "goal", loco_path))
+        else:  # pass-through, CBF: no learned module above the loco
+            systems.append(System(label, "goal", loco_path, estimator=est if label == CBF else None))
     return systems
 
 

@@ -45,8 +45,8 @@ class SafetyExpertCfg:
     num_constraints: int = 8
     """Nearest obstacles per world that enter the QP."""
     max_forward_m_s: float = 2.5
-    max_backward_m_s: float = 1.0
-    max_lateral_m_s: float = 1.2
+    max_backward_m_s: float = 1.5
+    max_lateral_m_s: float = 1.3
     """The box of commands the loco walks reliably (lateral commands beyond it trip its legs)."""
     max_yaw_rate_rad_s: float = LOCO_COMMAND_LIMITS[2]
     turn_gain: float = 1.0
@@ -219,7 +219,9 @@ def safe_command(command: torch.Tensor, vel_now_b: torch.Tensor, cons: Constrain
     u = torch.stack([u[:, 0].clamp(-cfg.max_backward_m_s, cfg.max_forward_m_s),
                      u[:, 1].clamp(-cfg.max_lateral_m_s, cfg.max_lateral_m_s)], dim=1)
     heading = torch.atan2(u[:, 1], u[:, 0])
-    bent = (u - command[:, :2]).norm(dim=1) > cfg.bend_threshold_m_s
+    walkable = torch.stack([command[:, 0].clamp(-cfg.max_backward_m_s, cfg.max_forward_m_s),
+                            command[:, 1].clamp(-cfg.max_lateral_m_s, cfg.max_lateral_m_s)], dim=1)
+    bent = (u - walkable).norm(dim=1) > cfg.bend_threshold_m_s  # bent by an obstacle, not by the box
     turn = bent & (heading.abs() < cfg.turn_below_rad) & (u.norm(dim=1) > cfg.bend_threshold_m_s) & (cfg.turn_gain > 0)
     wz = torch.where(turn, cfg.turn_gain * heading, command[:, 2]).clamp(-cfg.max_yaw_rate_rad_s, cfg.max_yaw_rate_rad_s)
     return torch.cat([u, wz[:, None]], dim=1)

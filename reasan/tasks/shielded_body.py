@@ -10,6 +10,7 @@ from pathlib import Path
 import torch
 
 from reasan.deploy.model_check import check_model
+from reasan.deploy.policy import Policy
 from reasan.errors import ReasanError
 from reasan.interface import NUM_RAYS
 from reasan.paths import resolve_model_path
@@ -104,12 +105,16 @@ class ShieldedBody(Body):
     State tensors (base_pos_w, ...) are the inner body's; other attributes (pool, loco, ...) forward to it."""
 
     def __init__(self, inner: Body, shield_model, num_worlds: int, loco_model=None):
+        """``shield_model``: a shield model's path, or a shield Policy built already (e.g. the ray CBF)."""
         self.inner = inner
         self.sim = inner.sim
         dev = inner.sim.device
-        path = missing_shield_check(shield_model)
-        self.shield = load_frozen(loco_policy_path(path), "shield", num_worlds, device=dev,
-                                  slot="the frozen shield under the nav policy")
+        if isinstance(shield_model, Policy):
+            self.shield, loco_model = shield_model, None  # no weights, no lineage to check
+        else:
+            path = missing_shield_check(shield_model)
+            self.shield = load_frozen(loco_policy_path(path), "shield", num_worlds, device=dev,
+                                      slot="the frozen shield under the nav policy")
         if hasattr(self.shield, "check_finite"):
             self.shield.check_finite = False  # rays and proprio are finite by construction; skip the sync
         if loco_model is not None:
