@@ -107,6 +107,10 @@ def validate(cfg: TrainCfg, args) -> None:
         raise ReasanError(f"agent.ppo.learning_rate must be positive, got {ppo.learning_rate}")
     if args.minutes is not None and not args.minutes > 0.0:
         raise ReasanError(f"--minutes must be positive, got {args.minutes}")
+    if hasattr(agent, "expert"):  # a distillation's expert: its names and numbers before any work
+        from reasan.experts.distill import check_distill_cfg
+
+        check_distill_cfg(agent)
     backend = getattr(cfg.env, "backend", None)
     if backend is not None and backend not in BACKENDS:
         raise ReasanError(f"unknown --backend {backend!r}; valid backends: {', '.join(BACKENDS)}")

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from reasan.errors import ReasanError
-from reasan.experts.safety import SafetyExpertCfg
+from reasan.experts.safety import SafetyExpertCfg, check_cfg
 from reasan.experts.teacher import EXPERT_GROUP
 from reasan.policies.agent import ACTOR_OBS_GROUPS, RayAgentCfg
 
@@ -47,11 +47,7 @@ class ShieldDistillAgentCfg(RayAgentCfg):
     """Action noise of the student while it drives (its distribution is not trained by imitation)."""
 
     def to_rsl_rl(self) -> dict:
-        if self.expert_name not in EXPERTS:
-            raise ReasanError(f"unknown expert {self.expert_name!r} (agent.expert_name); valid: {', '.join(EXPERTS)}")
-        if self.num_steps_per_env % self.distillation.gradient_length:
-            raise ReasanError(f"agent.distillation.gradient_length={self.distillation.gradient_length} must divide "
-                              f"agent.num_steps_per_env={self.num_steps_per_env}")
+        check_distill_cfg(self)
         base = super().to_rsl_rl()
         student = dict(base["actor"], distribution_cfg=dict(base["actor"]["distribution_cfg"], init_std=self.student_std))
         return {
@@ -61,6 +57,18 @@ class ShieldDistillAgentCfg(RayAgentCfg):
             "algorithm": {"class_name": "rsl_rl.algorithms.Distillation", **vars(self.distillation)},
             "logger": "tensorboard", "check_for_nan": True,
         }
+
+
+def check_distill_cfg(cfg: ShieldDistillAgentCfg) -> None:
+    """One-line ReasanError for an unknown expert or settings the distillation cannot run with."""
+    if cfg.expert_name not in EXPERTS:
+        raise ReasanError(f"unknown expert {cfg.expert_name!r} (agent.expert_name); valid: {', '.join(EXPERTS)}")
+    check_cfg(cfg.expert)
+    if cfg.distillation.gradient_length < 1 or cfg.num_steps_per_env % cfg.distillation.gradient_length:
+        raise ReasanError(f"agent.distillation.gradient_length={cfg.distillation.gradient_length} must divide "
+                          f"agent.num_steps_per_env={cfg.num_steps_per_env}")
+    if not cfg.distillation.learning_rate > 0.0:
+        raise ReasanError(f"agent.distillation.learning_rate must be positive, got {cfg.distillation.learning_rate}")
 
 
 def is_distillation(alg) -> bool:

@@ -61,7 +61,7 @@ def check_cfg(cfg: SafetyExpertCfg) -> None:
     for name in ("alpha", "static_margin_m", "dynamic_margin_m", "lag_s"):
         value = getattr(cfg, name)
         if not value > 0.0:
-            raise ReasanError(f"safety expert: {name}={value} must be positive (set e.g. expert.{name}=1.0)")
+            raise ReasanError(f"safety expert: {name}={value} must be positive (e.g. --set agent.expert.{name}=1.0)")
     if cfg.num_constraints < 1:
         raise ReasanError(f"safety expert: num_constraints={cfg.num_constraints} must be at least 1")
     for name in ("max_forward_m_s", "max_backward_m_s", "max_lateral_m_s", "max_yaw_rate_rad_s", "robot_radius_m"):

@@ -102,6 +102,8 @@ class Trainer:
         self.start_iteration = 0
         self.ppo_start_iteration = 0
         """Where PPO took over from another algorithm's actor (the critic warm-up counts from here)."""
+        self.last_losses: dict[str, float] = {}
+        """The last update's mean losses (rsl-rl's names: surrogate, value, ... or behavior)."""
         self.last_saved: tuple[int, Path] | None = None
         """(iteration, path) of the last checkpoint this trainer wrote."""
         self.total_env_steps = 0
@@ -191,6 +193,7 @@ class Trainer:
                         alg.compute_returns(obs)
                 with record_function("reasan.update"):  # labels for reasan-bench update's profile
                     losses, stats = alg.update()
+                self.last_losses = losses
                 if frozen_actor is not None:
                     self._thaw_actor(frozen_actor)
                 completed = it
@@ -279,6 +282,7 @@ class Trainer:
         # a dash until the first episode ends (there is no mean yet)
         reward = f"{mean_reward:8.2f}" if rewards_hist else f"{'-':>8}"
         length = f"{mean_length:6.1f}" if lengths_hist else f"{'-':>6}"
-        print(f"it {it + 1}/{end} | reward {reward} | ep_len {length} | "
+        imitation = f"imitation loss {losses['behavior']:.4f} | " if "behavior" in losses else ""
+        print(f"it {it + 1}/{end} | reward {reward} | ep_len {length} | {imitation}"
               f"{fps:8.0f} steps/s | env-steps {self.total_env_steps:.3e} | "
               f"ETA {datetime.timedelta(seconds=int(eta_s))}", flush=True)

@@ -1,0 +1,81 @@
+"""Distilling the safety expert into the shield actor (rsl-rl Distillation, DAgger), and PPO from the student."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from reasan.cli.export import main as export_main
+from reasan.cli.train import main as train_main
+from reasan.experts.teacher import EXPERT_GROUP, unpack
+from reasan.tasks.registry import get_task
+from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
+from reasan.train.runner import Trainer
+
+ENVS = ["--num-envs", "16", "--device", "cpu", "--set", "agent.ppo.num_mini_batches=2"]
+
+
+@pytest.fixture(scope="module")
+def distilled(tmp_path_factory):
+    run = tmp_path_factory.mktemp("distill") / "run"
+    train_main(["shield-distill", *ENVS, "--max-iterations", "3", "--run-dir", str(run),
+                "--set", "agent.expert_drives_iterations=1"])
+    return run
+
+
+def test_student_learns_the_expert_labels(tmp_path):
+    task = get_task("shield-distill")
+    env_cfg, agent = task.env_cfg(), task.agent_cfg()
+    env_cfg.num_envs, agent.expert_drives_iterations = 16, 100
+    env = task.make_env(env_cfg)
+    trainer = Trainer(task, env_cfg, agent, env, tmp_path, device="cpu")
+    losses = []
+    for _ in range(6):
+        trainer.train(1, verbose=False)
+        losses.append(trainer.last_losses["behavior"])
+    assert losses[-1] < 0.8 * losses[0]  # imitation makes progress on the expert's own commands
+    obs = env.get_observations()
+    command, _, lag_s, cons = unpack(obs[EXPERT_GROUP])
+    assert torch.allclose(command, env.commands) and bool((lag_s > 0.05).all())
+    assert cons.distance_m.shape == (16, env_cfg.expert_obstacles)
+
+
+def test_distill_checkpoint_holds_the_student_as_actor(distilled):
+    ckpt = load_checkpoint(latest_checkpoint(distilled))
+    assert ckpt["infos"]["algorithm"] == "distillation" and "actor_state_dict" in ckpt
+    assert "critic_state_dict" not in ckpt and "student_state_dict" not in ckpt
+
+
+def test_ppo_fine_tunes_the_student_and_export_works(distilled, tmp_path, capsys):
+    student = load_checkpoint(latest_checkpoint(distilled))["actor_state_dict"]
+    run = tmp_path / "ppo"
+    train_main(["shield-stage2", "--resume", str(distilled), *ENVS, "--max-iterations", "1", "--run-dir", str(run),
+                "--set", "agent.critic_warmup_iterations=1"])
+    assert "the critic starts from fresh weights" in capsys.readouterr().out
+    ckpt = load_checkpoint(latest_checkpoint(run))
+    assert ckpt["infos"]["algorithm"] == "ppo" and ckpt["infos"]["ppo_start_iteration"] == 3
+    assert "critic_state_dict" in ckpt
+    # the critic warm-up kept the student's weights while the critic learned
+    assert all(torch.equal(ckpt["actor_state_dict"][k], v) for k, v in student.items())
+    export_main([str(run), "--out", str(tmp_path / "exported")])
+    assert (tmp_path / "exported" / "policy.onnx").is_file()
+
+
+def test_distillation_resumes_a_ppo_checkpoint(distilled, tmp_path, capsys):
+    ppo_run = tmp_path / "ppo"
+    train_main(["shield-stage2", "--resume", str(distilled), *ENVS, "--max-iterations", "1", "--run-dir", str(ppo_run)])
+    back = tmp_path / "back"
+    train_main(["shield-distill", "--resume", str(ppo_run), *ENVS, "--max-iterations", "1", "--run-dir", str(back)])
+    assert "the student starts from the PPO checkpoint's actor" in capsys.readouterr().out
+    assert load_checkpoint(latest_checkpoint(back))["infos"]["algorithm"] == "distillation"
+
+
+@pytest.mark.parametrize("override,message", [
+    ("agent.expert_name=oracle", "unknown expert 'oracle'"),
+    ("agent.expert.static_margin_m=0", "static_margin_m=0.0 must be positive"),
+    ("agent.expert.alpha=-1", "alpha=-1.0 must be positive"),
+])
+def test_bad_expert_settings_are_one_line_errors(cli_error, tmp_path, override, message):
+    line = cli_error(train_main, ["shield-distill", *ENVS, "--set", override, "--run-dir", str(tmp_path / "r")])
+    assert message in line
+    assert not (tmp_path / "r").exists()  # refused before any work
