@@ -116,7 +116,8 @@ class RayCbfShield(Policy):
         moving = self.speed_along_m_s.abs() > cfg.moving_above_m_s
         speed = torch.where(moving, self.speed_along_m_s, torch.zeros_like(self.speed_along_m_s))
         distance = torch.where(hit, nearest, torch.full_like(nearest, float("inf")))
-        return Constraints(normal_b=-along, distance_m=distance, velocity_b=speed[..., None] * along, dynamic=moving)
+        return Constraints(normal_b=-along, distance_m=distance, velocity_b=speed[..., None] * along, dynamic=moving,
+                           radius_m=torch.zeros_like(distance))
 
     def act(self, proprio: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
         self.check_inputs((proprio, rays))

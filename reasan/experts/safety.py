@@ -26,6 +26,7 @@ import torch
 from reasan.errors import ReasanError
 from reasan.interface import LOCO_COMMAND_LIMITS
 
+MOVING_RULES = ("barrier", "velocity_obstacle")
 _FEASIBLE_TOL = 1e-4
 _INFEASIBLE_COST = 1e6
 
@@ -42,6 +43,12 @@ class SafetyExpertCfg:
     lag_s: float = 0.7
     """Time constant of the loco's velocity response, s, where a caller gives none per robot
     (lag_from_response reads it off a fitted response model)."""
+    moving_rule: str = "barrier"
+    """How a moving obstacle constrains u: "barrier" (as a static one, with its velocity) or "velocity_obstacle"
+    (the robot's velocity relative to it stays out of its collision cone over ``horizon_s``: it steps out of a
+    straight path instead of backing along it)."""
+    horizon_s: float = 2.0
+    """Velocity-obstacle time horizon: collisions later than this are not avoided yet."""
     num_constraints: int = 8
     """Nearest obstacles per world that enter the QP."""
     max_forward_m_s: float = 2.5
@@ -58,7 +65,9 @@ class SafetyExpertCfg:
 
 def check_cfg(cfg: SafetyExpertCfg) -> None:
     """One-line ReasanError for values the filter cannot work with."""
-    for name in ("alpha", "static_margin_m", "dynamic_margin_m", "lag_s"):
+    if cfg.moving_rule not in MOVING_RULES:
+        raise ReasanError(f"safety expert: moving_rule={cfg.moving_rule!r}; valid: {', '.join(MOVING_RULES)}")
+    for name in ("alpha", "static_margin_m", "dynamic_margin_m", "lag_s", "horizon_s"):
         value = getattr(cfg, name)
         if not value > 0.0:
             raise ReasanError(f"safety expert: {name}={value} must be positive (e.g. --set agent.expert.{name}=1.0)")
@@ -83,12 +92,14 @@ class Constraints:
       distance_m  (N, M)     base centre to footprint, m (negative inside; +inf for an empty slot)
       velocity_b  (N, M, 2)  obstacle velocity, m/s
       dynamic     (N, M)     bool: a moving obstacle (the larger margin)
+      radius_m    (N, M)     the obstacle's own radius (a box's half diagonal; 0 for a ray hit), m
     """
 
     normal_b: torch.Tensor
     distance_m: torch.Tensor
     velocity_b: torch.Tensor
     dynamic: torch.Tensor
+    radius_m: torch.Tensor
 
 
 def _rotate(xy: torch.Tensor, angle_rad: torch.Tensor) -> torch.Tensor:
@@ -129,8 +140,10 @@ def footprint_constraints(robot_xy_w: torch.Tensor, robot_yaw_rad: torch.Tensor,
     dist_m, idx = torch.topk(dist, m, dim=1, largest=False)
     take = lambda t: torch.gather(t, 1, idx[..., None].expand(-1, -1, t.shape[-1]))  # noqa: E731
     yaw = -robot_yaw_rad[:, None]
+    radius = torch.where(is_box, half_extent_m.norm(dim=-1), half_extent_m[..., 0])
     return Constraints(normal_b=_rotate(take(normal_w), yaw), distance_m=dist_m,
-                       velocity_b=_rotate(take(velocity_xy_w), yaw), dynamic=torch.gather(dynamic, 1, idx))
+                       velocity_b=_rotate(take(velocity_xy_w), yaw), dynamic=torch.gather(dynamic, 1, idx),
+                       radius_m=torch.gather(radius, 1, idx))
 
 
 def lag_weight(lag_s: torch.Tensor, alpha: float) -> torch.Tensor:
@@ -151,8 +164,54 @@ def barrier_halfplanes(cons: Constraints, vel_now_b: torch.Tensor, lag_s: torch.
     along_obstacle = (n * cons.velocity_b).sum(-1)
     along_now = (n * vel_now_b[:, None, :2]).sum(-1)
     bound = (along_obstacle - cfg.alpha * h - beta * along_now) / (1.0 - beta)
+    if cfg.moving_rule == "velocity_obstacle":
+        vo_n, vo_point = velocity_obstacle_lines(cons, vel_now_b[:, :2], cfg)
+        vo_bound = ((vo_n * vo_point).sum(-1) - beta * (vo_n * vel_now_b[:, None, :2]).sum(-1)) / (1.0 - beta)
+        n = torch.where(cons.dynamic[..., None], vo_n, n)
+        bound = torch.where(cons.dynamic, vo_bound, bound)
     bound = torch.where(torch.isfinite(cons.distance_m), bound, torch.full_like(bound, -math.inf))
     return n, bound
+
+
+def velocity_obstacle_lines(cons: Constraints, vel_now_b: torch.Tensor, cfg: SafetyExpertCfg,
+                            dt_s: float = 0.02) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per obstacle, the half-plane n . u >= n . point (normals (N, M, 2) unit, points (N, M, 2)) outside its
+    velocity obstacle truncated at horizon_s, linearised at the current velocity, the robot taking all of the
+    avoidance (optimal reciprocal collision avoidance with an obstacle that does not yield). The obstacle is the
+    disc of its own radius whose nearest point is the footprint's."""
+    n = cons.normal_b
+    dist = torch.nan_to_num(cons.distance_m, posinf=1e3).clamp(max=1e3)
+    rel = -n * (dist + cons.radius_m)[..., None]  # robot -> obstacle centre
+    radius = cons.radius_m + cfg.robot_radius_m + cfg.dynamic_margin_m
+    w = vel_now_b[:, None, :] - cons.velocity_b  # robot relative to the obstacle
+    dist_sq = rel.square().sum(-1)
+    cross = lambda a, b: a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]  # noqa: E731
+    inv_t = 1.0 / cfg.horizon_s
+    # outside: nearest boundary point is on the cut-off circle or on one of the two legs
+    wc = w - inv_t * rel
+    wc_len = wc.norm(dim=-1).clamp(min=1e-9)
+    on_circle = ((wc * rel).sum(-1) < 0) & ((wc * rel).sum(-1).square() > radius.square() * wc_len.square())
+    unit_c = wc / wc_len[..., None]
+    circle_dir = torch.stack([unit_c[..., 1], -unit_c[..., 0]], dim=-1)
+    circle_u = (radius * inv_t - wc_len)[..., None] * unit_c
+    leg = (dist_sq - radius.square()).clamp(min=0.0).sqrt()
+    left = cross(rel, wc) > 0
+    left_dir = torch.stack([rel[..., 0] * leg - rel[..., 1] * radius, rel[..., 0] * radius + rel[..., 1] * leg], -1)
+    right_dir = -torch.stack([rel[..., 0] * leg + rel[..., 1] * radius, -rel[..., 0] * radius + rel[..., 1] * leg], -1)
+    leg_dir = torch.where(left[..., None], left_dir, right_dir) / dist_sq.clamp(min=1e-9)[..., None]
+    leg_u = (w * leg_dir).sum(-1, keepdim=True) * leg_dir - w
+    direction = torch.where(on_circle[..., None], circle_dir, leg_dir)
+    u_vec = torch.where(on_circle[..., None], circle_u, leg_u)
+    # already inside the inflated disc: leave it within one step
+    inside = dist_sq <= radius.square()
+    wi = w - rel / dt_s
+    wi_len = wi.norm(dim=-1).clamp(min=1e-9)
+    unit_i = wi / wi_len[..., None]
+    direction = torch.where(inside[..., None], torch.stack([unit_i[..., 1], -unit_i[..., 0]], -1), direction)
+    u_vec = torch.where(inside[..., None], (radius / dt_s - wi_len)[..., None] * unit_i, u_vec)
+    normal = torch.stack([-direction[..., 1], direction[..., 0]], dim=-1)  # the allowed side is the line's left
+    normal = normal / normal.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+    return normal, vel_now_b[:, None, :] + u_vec
 
 
 def box_halfplanes(n: int, cfg: SafetyExpertCfg, device) -> tuple[torch.Tensor, torch.Tensor]:

@@ -19,8 +19,8 @@ from reasan.interface import NUM_RAYS
 EXPERT_GROUP = "expert"
 HEAD_DIM = 7
 """command (3), base velocity v_x, v_y, w_z in the yaw frame (3), response time constant s (1)."""
-PER_OBSTACLE = 6
-"""normal (2), distance m (1), velocity m/s (2), moving (1)."""
+PER_OBSTACLE = 7
+"""normal (2), distance m (1), velocity m/s (2), moving (1), radius m (1)."""
 FAR_M = 1e3
 """Distance written for an empty slot (the observation must be finite)."""
 
@@ -28,7 +28,8 @@ FAR_M = 1e3
 def pack(command: torch.Tensor, vel_b: torch.Tensor, lag_s: torch.Tensor, cons: Constraints) -> torch.Tensor:
     """(N, HEAD_DIM + PER_OBSTACLE * M) from command (N, 3), vel_b (N, 3), lag_s (N,) and M constraints."""
     dist = torch.nan_to_num(cons.distance_m, posinf=FAR_M).clamp(max=FAR_M)
-    per = torch.cat([cons.normal_b, dist[..., None], cons.velocity_b, cons.dynamic[..., None].float()], dim=-1)
+    per = torch.cat([cons.normal_b, dist[..., None], cons.velocity_b, cons.dynamic[..., None].float(),
+                     cons.radius_m[..., None]], dim=-1)
     return torch.cat([command, vel_b, lag_s[:, None], per.flatten(1)], dim=1)
 
 
@@ -36,7 +37,8 @@ def unpack(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor,
     """The inverse of pack: command, vel_b, lag_s, constraints (FAR_M distances back to +inf)."""
     per = obs[:, HEAD_DIM:].reshape(obs.shape[0], -1, PER_OBSTACLE)
     dist = torch.where(per[..., 2] >= FAR_M, torch.full_like(per[..., 2], math.inf), per[..., 2])
-    cons = Constraints(normal_b=per[..., 0:2], distance_m=dist, velocity_b=per[..., 3:5], dynamic=per[..., 5] > 0.5)
+    cons = Constraints(normal_b=per[..., 0:2], distance_m=dist, velocity_b=per[..., 3:5], dynamic=per[..., 5] > 0.5,
+                       radius_m=per[..., 6])
     return obs[:, 0:3], obs[:, 3:6], obs[:, 6], cons
 
 

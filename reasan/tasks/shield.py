@@ -380,7 +380,7 @@ class ShieldEnv(BatchedEnv, RaySensing):
         return TensorDict(groups, batch_size=[n], device=self.device)
 
     def expert_observation(self) -> torch.Tensor:
-        """(N, 7 + 6 x expert_obstacles) the safety expert's ground truth (reasan.experts.teacher.pack): input
+        """(N, 7 + 7 x expert_obstacles) the safety expert's ground truth (reasan.experts.teacher.pack): input
         command, base velocity, each robot's response time constant, the nearest obstacles' constraints."""
         from reasan.experts import teacher
         from reasan.experts.safety import footprint_constraints

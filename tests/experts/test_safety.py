@@ -53,7 +53,7 @@ def test_lag_tightens_the_bound_by_the_current_velocity():
 
 def test_chaser_from_behind_pushes_forward():
     # dynamic cylinder 1.5 m behind at +1 m/s: h = 1.5 - 0.3 - 0.35 - 1.0 = -0.15; u_x >= 1.0 + 0.15
-    out = run(world([(CYL, (-1.5, 0.0), (0.3, 0.3), 0.0, (1.0, 0.0), True)]), (0.0, 0.0, 0.0))
+    out = run(world([(CYL, (-1.5, 0.0), (0.3, 0.3), 0.0, (1.0, 0.0), True)]), (0.0, 0.0, 0.0), moving_rule="barrier")
     assert out[0].item() == pytest.approx(1.15, abs=2e-3) and abs(out[1].item()) < 1e-5
     # its escape heading is straight ahead: no turn
     assert abs(out[2].item()) < 1e-5
@@ -96,3 +96,17 @@ def test_walkable_box_limits_free_commands():
 def test_bad_values_are_one_line_errors(field, value):
     with pytest.raises(ReasanError, match=f"{field}={value} must be positive"):
         check_cfg(SafetyExpertCfg(**{field: value}))
+
+
+def test_velocity_obstacle_steps_out_of_a_straight_path():
+    # an obstacle 3 m ahead comes straight at the standing robot at 1.5 m/s: the velocity-obstacle rule steps
+    # sideways out of its path (the barrier rule would back away along it)
+    cons = world([(CYL, (3.0, 0.0), (0.3, 0.3), 0.0, (-1.5, 0.0), True)])
+    out = run(cons, (0.0, 0.0, 0.0), turn_gain=0.0, dynamic_margin_m=0.3, moving_rule="velocity_obstacle")
+    assert abs(out[1].item()) > 0.3 and abs(out[1].item()) > abs(out[0].item())
+    barrier = run(cons, (0.0, 0.0, 0.0), turn_gain=0.0, dynamic_margin_m=0.3, moving_rule="barrier")
+    assert abs(barrier[1].item()) < 1e-4
+    # one that passes far to the side needs nothing
+    far = world([(CYL, (3.0, 2.5), (0.3, 0.3), 0.0, (-1.5, 0.0), True)])
+    assert torch.allclose(run(far, (0.5, 0.0, 0.0), dynamic_margin_m=0.3, moving_rule="velocity_obstacle"),
+                          torch.tensor([0.5, 0.0, 0.0]), atol=1e-4)
