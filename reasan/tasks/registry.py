@@ -73,6 +73,8 @@ def _shield_distill_cfg():
 
     cfg = shield_stage2_cfg()
     cfg.expert_obs = True
+    cfg.curriculum.random_start = True  # the expert needs no curriculum: every level from the start, none demoted
+    cfg.curriculum.demote_below_s = 0.0
     return cfg
 
 

@@ -83,6 +83,8 @@ class ShieldCurriculumCfg:
     """Share of random-command episodes without any obstacle."""
     fixed_level: int = -1
     """>= 0 holds every env at this level (evaluation, data collection: 9)."""
+    random_start: bool = False
+    """Start every env at a uniformly drawn level instead of 0 (imitation: the expert needs no curriculum)."""
 
 
 @dataclass
@@ -161,6 +163,8 @@ class ShieldEnv(BatchedEnv, RaySensing):
         self.return_offset = torch.zeros(n, device=dev)
         self.obstacle_free = torch.zeros(n, dtype=torch.bool, device=dev)
         self.levels = torch.zeros(n, dtype=torch.long, device=dev)
+        if cfg.curriculum.random_start:
+            self.levels = torch.randint(0, cfg.curriculum.num_levels, (n,), generator=self.generator, device=dev)
         self.layer_dist_m = torch.full((n, len(LAYER_HEIGHTS_M), NUM_RAYS), cfg.critic_ray_clip_m, device=dev)
         self.ray_dist_m = torch.full((n, NUM_RAYS), cfg.ray_clip_m, device=dev)
         self.ray_obstacle_vel_b = torch.zeros(n, NUM_RAYS, 2, device=dev)
