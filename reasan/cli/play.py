@@ -132,11 +132,12 @@ def run_nav_scenario(args) -> dict:
                                 episode_s=args.episode_s, robots=args.robots, onnx=args.onnx,
                                 mesh_scene=args.mesh_scene and str(args.mesh_scene), static_rays=args.static_rays)
     scenario_systems.check_cfg(cfg)
+    systems = scenario_systems.make_systems((args.modules or "reasan").split(","), args.models_dir, rays=args.rays, **_model_paths(args))
+    scenario_systems.check_systems(cfg, systems)
     if cfg.scenario == "mesh":  # read and check the mesh and its routes before any work
         from reasan.eval.scene_batch import mesh_routes
 
         mesh_routes(cfg, 1)
-    systems = scenario_systems.make_systems((args.modules or "reasan").split(","), args.models_dir, rays=args.rays, **_model_paths(args))
     recorder = None
     if args.video is not None:
         from reasan.eval import captions
@@ -216,8 +217,9 @@ def main(argv=None) -> None:
     p.add_argument("--modules", default=None, help="navigation scenarios: comma-separated systems: reasan "
                                                     "(nav+shield+loco, the default), rea (shield with the goal "
                                                     "direction as command), cbf (the barrier filter over the rays, no "
-                                                    "learning, instead of the shield), pass-through (goal direction "
-                                                    "to loco), end2end; shield benchmarks: rows rea, pass-through "
+                                                    "learning, instead of the shield), expert (the map expert on "
+                                                    "ground-truth guidance instead of the nav policy), pass-through "
+                                                    "(goal direction to loco), end2end; shield benchmarks: rows rea, pass-through "
                                                     "(the default pair), cbf, expert (privileged)")
     p.add_argument("--rays", default="gt", choices=("gt", "estimator"), help="navigation scenarios: ground-truth "
                                                                              "rays or the estimator on Mid-360 grids")

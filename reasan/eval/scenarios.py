@@ -18,7 +18,8 @@ Scenarios (scenes from reasan/cfg/scenes/*.toml, one parallel world per episode)
 - mesh: a scene from a mesh file (reasan.scene.mesh_scene; default the shipped office), each episode one of its
   routes; 40 s. MuJoCo collides with its convex pieces, the rays see them through a BVH (reasan.eval.scene_rays).
 
-Systems (``--modules``): REASAN (nav -> shield -> loco), REA (the shield with the goal-direction command as its
+Systems (``--modules``): REASAN (nav -> shield -> loco), expert (map) (the map expert of reasan.experts.nav_expert
+on the scene's ground-truth guidance in place of nav), REA (the shield with the goal-direction command as its
 input), pass-through (the goal-direction command straight to loco), End2End (needs a model; this version has
 no task that trains one). The goal-direction command (``goal_command``): straight towards the goal at
 min(1.5 m/s, |goal| x 1/s) (|v_y| <= 1 m/s, v_x >= -1 m/s), turning to face it at 1.5 x bearing (at most
@@ -56,7 +57,8 @@ from reasan.eval.metrics import episode_metrics, summarize_finite_seeds
 from reasan.progress import bar, sim_bar
 from reasan.eval.scene_batch import SceneBatch, goal_command, rotate_xy, scene_batch
 from reasan.eval.scene_rays import SceneRays
-from reasan.eval.systems import CBF, ScenarioCfg, System, check_cfg
+from reasan.eval.systems import CBF, ScenarioCfg, System, check_cfg, check_systems
+from reasan.experts.nav_expert import MapExpertNav
 from reasan.interface import NUM_RAYS
 from reasan.robots.go2 import go2
 from reasan.scene.layouts import ObstacleLayout
@@ -121,12 +123,9 @@ class ScenarioWorlds:
         self.sim = self.inner.sim
         self.step_dt = go2.POLICY_DT_S
         self.body = self.inner
-        self.pipelines = None
-        self.nav = None
-        self.estimator = None
+        self.pipelines = self.nav = self.estimator = None
+        check_systems(cfg, [system])
         if cfg.onnx:
-            if system.label == CBF:
-                raise ReasanError("the CBF row has no ONNX model: run it without --onnx")
             self.pipelines = [self._pipeline() for _ in range(n)]
         else:
             if system.shield is not None or system.label == CBF:
@@ -140,6 +139,8 @@ class ScenarioWorlds:
                 self.body = ShieldedBody(self.inner, shield, n, loco_model=system.loco)
             if system.top == "nav":
                 self.nav = self._load_nav(system.nav, n)
+            elif system.top == "expert":
+                self.nav = MapExpertNav(self)
             if cfg.rays == "estimator" and system.estimator is not None:
                 self.estimator = BatchedEstimator(system.estimator, n)
         self.lidar = None
@@ -232,7 +233,6 @@ class ScenarioWorlds:
             self.layout.yaw_rad[w, slots] = yaw[others]
 
     def _pool_layout(self) -> ObstacleLayout:
-
         lay, sc = self.layout, self.scene
         moving = lay.take(self.moving_slots.expand(self.num_envs, -1))
         if self.num_pool_static == sc.num_static:
@@ -269,7 +269,6 @@ class ScenarioWorlds:
         """GT rays (1 origin x 3 layers, min, clip 3 m, / 3, noise-free) against each world's nearest obstacles
         and its static BVH (reasan.eval.scene_rays), clearance (base origin to the nearest footprint or mesh
         surface), and the estimator's rays where it runs."""
-
         b, lay = self.inner, self.layout
         pos, yaw = b.base_pos_w.cpu(), b.base_yaw_rad.cpu()
         gaps = lay.footprint_gaps(pos[:, :2])
@@ -477,6 +476,7 @@ def run_scenario(cfg: ScenarioCfg, systems: list[System], progress: Callable[[st
     check_cfg(cfg)
     if not systems:
         raise ReasanError("no system to run")
+    check_systems(cfg, systems)
     config = json.loads(json.dumps({**asdict(cfg), "episode_s": cfg.duration_s}))
     config["systems"] = {s.label: {k: (str(v) if v is not None else None) for k, v in asdict(s).items()
                                    if k not in ("label",)} for s in systems}

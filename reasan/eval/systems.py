@@ -12,8 +12,9 @@ SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot", "m
 EPISODE_S = {"scasparse": 15.0, "scadense": 15.0, "maze": 30.0, "dymaze": 30.0, "hold": 15.0, "multirobot": 30.0,
              "mesh": 40.0}
 REASAN, REA, PASS_THROUGH, END2END, CBF = "REASAN", "REA", "pass-through", "End2End", "CBF, no learning"
+EXPERT = "expert (map)"
 MODULE_NAMES = {"reasan": REASAN, "rea": REA, "pass-through": PASS_THROUGH, "passthrough": PASS_THROUGH,
-                "end2end": END2END, "cbf": CBF}
+                "end2end": END2END, "cbf": CBF, "expert": EXPERT}
 """--modules names (case-insensitive) -> system labels."""
 RAY_SOURCES = ("gt", "estimator")
 STATIC_RAYS = ("auto", "bvh", "primitives")
@@ -72,7 +73,8 @@ class System:
 
     label: str
     top: str
-    """"nav" (the nav policy) or "goal" (the goal-direction command)."""
+    """"nav" (the nav policy), "expert" (the map expert of reasan.experts.nav_expert in its place) or "goal" (the
+    goal-direction command)."""
     loco: Path
     shield: Path | None = None
     nav: Path | None = None
@@ -110,11 +112,12 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
     for name in modules:
         label = MODULE_NAMES.get(str(name).strip().lower())
         if label is None:
-            raise ReasanError(f"unknown module set {name!r}; valid --modules: reasan, rea, cbf, pass-through, end2end")
+            raise ReasanError(f"unknown module set {name!r}; valid --modules: reasan, rea, cbf, expert, pass-through, "
+                              f"end2end")
         if label not in labels:
             labels.append(label)
     if not labels:
-        raise ReasanError("--modules is empty; valid: reasan, rea, cbf, pass-through, end2end")
+        raise ReasanError("--modules is empty; valid: reasan, rea, cbf, expert, pass-through, end2end")
     loco_path = require("loco", loco or models_dir / "loco", "every system", "--loco")
     systems = []
     for label in labels:
@@ -131,12 +134,23 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
             systems.append(System(label, "nav", loco_path,
                                   require("shield", shield or models_dir / "shield", "REASAN", "--shield"),
                                   require("nav", nav or models_dir / "nav", "REASAN", "--nav"), est))
-        elif label == REA:
-            systems.append(System(label, "goal", loco_path,
-                                  require("shield", shield or models_dir / "shield", "REA", "--shield"), None, est))
+        elif label in (REA, EXPERT):
+            systems.append(System(label, "expert" if label == EXPERT else "goal", loco_path,
+                                  require("shield", shield or models_dir / "shield", label, "--shield"), None, est))
         else:  # pass-through, CBF: no learned module above the loco
             systems.append(System(label, "goal", loco_path, estimator=est if label == CBF else None))
     return systems
+
+
+def check_systems(cfg: ScenarioCfg, systems: list[System]) -> None:
+    """One-line ReasanError for a system the scenario cannot run, before any work."""
+    from reasan.experts.nav_expert import check_servable
+
+    for s in systems:
+        if s.top == "expert":
+            check_servable(cfg.scenario, cfg.mesh_scene or "reasan/cfg/scenes/office.toml")
+        if cfg.onnx and (s.top == "expert" or s.label == CBF):
+            raise ReasanError(f"the {s.label!r} row has no ONNX model: run it without --onnx")
 
 
 def check_cfg(cfg: ScenarioCfg) -> None:

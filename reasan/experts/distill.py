@@ -1,8 +1,9 @@
-"""Distillation of the safety expert into the shield actor with rsl-rl's Distillation (DAgger), and the checkpoint
-conversions that let PPO fine-tune a distilled student and distillation start from a PPO actor.
+"""Distillation of an expert into a ray actor with rsl-rl's Distillation (DAgger): the safety expert into the
+shield, the map expert into the nav policy; and the checkpoint conversions that let PPO fine-tune a distilled
+student and distillation start from a PPO actor.
 
-The student is the shield's actor unchanged (ray CNN + LSTM + MLP, reasan.policies.ray_model), so a distilled
-checkpoint exports, deploys and trains upper modules like any shield. Checkpoints keep reasan's one format: the
+The student is the task's actor unchanged (ray CNN + LSTM + MLP, reasan.policies.ray_model), so a distilled
+checkpoint exports, deploys and trains upper modules like any PPO one. Checkpoints keep reasan's one format: the
 student's weights are saved as ``actor_state_dict``, with ``infos["algorithm"]`` naming what trained them.
 """
 
@@ -11,11 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from reasan.errors import ReasanError
+from reasan.experts.guidance import GuidanceExpertCfg
 from reasan.experts.safety import SafetyExpertCfg
 from reasan.experts.teacher import EXPERT_GROUP
 from reasan.policies.agent import ACTOR_OBS_GROUPS, RayAgentCfg
 
-EXPERTS = {"safety": "reasan.experts.teacher:SafetyExpertModel"}
+EXPERTS = {"safety": "reasan.experts.teacher:SafetyExpertModel",
+           "guidance": "reasan.experts.nav_expert:GuidanceExpertModel"}
 """Expert names (agent.expert_name) -> rsl-rl teacher classes."""
 DISTILLATION, PPO = "distillation", "ppo"
 
@@ -33,13 +36,13 @@ class DistillationCfg:
 
 
 @dataclass
-class ShieldDistillAgentCfg(RayAgentCfg):
-    """The shield's agent (same actor, so checkpoints interchange with PPO's) trained by imitation of an expert."""
+class DistillAgentCfg(RayAgentCfg):
+    """A ray agent (same actor, so checkpoints interchange with PPO's) trained by imitation of an expert; a
+    subclass names the expert and adds its config as the field ``expert``."""
 
     max_iterations: int = 2000
     save_interval: int = 50
-    expert_name: str = "safety"
-    expert: SafetyExpertCfg = field(default_factory=SafetyExpertCfg)
+    expert_name: str = ""
     distillation: DistillationCfg = field(default_factory=DistillationCfg)
     expert_drives_iterations: int = 10
     """DAgger warm-up: the expert's commands drive the robots for this many iterations, then the student's."""
@@ -61,6 +64,28 @@ class ShieldDistillAgentCfg(RayAgentCfg):
             "algorithm": {"class_name": "rsl_rl.algorithms.Distillation", **vars(self.distillation)},
             "logger": "tensorboard", "check_for_nan": True,
         }
+
+
+@dataclass
+class ShieldDistillAgentCfg(DistillAgentCfg):
+    """The shield's agent imitating the privileged safety expert."""
+
+    expert_name: str = "safety"
+    expert: SafetyExpertCfg = field(default_factory=SafetyExpertCfg)
+
+
+@dataclass
+class NavDistillAgentCfg(DistillAgentCfg):
+    """The nav agent imitating the map expert (reasan.experts.guidance)."""
+
+    max_iterations: int = 3000
+    expert_name: str = "guidance"
+    expert: GuidanceExpertCfg = field(default_factory=GuidanceExpertCfg)
+
+
+def distill_agent_cfg_type(agent_cfg: dict) -> type[DistillAgentCfg]:
+    """The config class of a saved distillation agent config (by its expert)."""
+    return NavDistillAgentCfg if agent_cfg.get("expert_name") == "guidance" else ShieldDistillAgentCfg
 
 
 def is_distillation(alg) -> bool:

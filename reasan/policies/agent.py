@@ -107,7 +107,7 @@ class RayAgentCfg(AgentCfg):
 def agent_cfg_type(agent_cfg: dict) -> type[AgentCfg]:
     """The config class a checkpoint's saved agent_cfg dict belongs to."""
     if "distillation" in agent_cfg:
-        from reasan.experts.distill import ShieldDistillAgentCfg
+        from reasan.experts.distill import distill_agent_cfg_type
 
-        return ShieldDistillAgentCfg
+        return distill_agent_cfg_type(agent_cfg)
     return RayAgentCfg if "actor_rays" in agent_cfg else AgentCfg

@@ -112,6 +112,10 @@ class NavEnvCfg(RayTaskCfg):
     curriculum: NavCurriculumCfg = field(default_factory=NavCurriculumCfg)
     scene: NavSceneCfg = field(default_factory=NavSceneCfg)
     motion: MotionCfg = field(default_factory=MotionCfg)
+    expert_obs: bool = False
+    """Add the privileged observation group "expert" (reasan.experts.nav_expert) for a distillation teacher."""
+    expert_path_points: int = 12
+    """Points of the guidance path ahead in the "expert" group (at least 2)."""
 
 
 def check_cfg(cfg: NavEnvCfg) -> None:
@@ -121,6 +125,8 @@ def check_cfg(cfg: NavEnvCfg) -> None:
     check_loco_model(cfg, "the nav task's frozen loco")
     if cfg.scene.scatter_guidance_subcells < 1 or cfg.scene.scatter_guidance_subcells % 2 == 0:
         raise ReasanError(f"env.scene.scatter_guidance_subcells={cfg.scene.scatter_guidance_subcells}; use an odd number")
+    if cfg.expert_obs and cfg.expert_path_points < 2:
+        raise ReasanError(f"env.expert_path_points={cfg.expert_path_points}; the expert's path needs at least 2")
 
 
 def _rotate(xy: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
@@ -435,8 +441,12 @@ class NavEnv(BatchedEnv, RaySensing):
         self.body.set_rays(rays)  # the shield sees the same noisy rays at the next step
         priv = torch.cat([self.body.base_lin_vel_b, self.guide_w], dim=1)
         critic_rays = (self.layer_dist_m / cfg.critic_ray_clip_m).reshape(n, -1)
-        return TensorDict({"proprio": self.proprio_obs(), "rays": rays, "priv": priv, "critic_rays": critic_rays},
-                          batch_size=[n], device=self.device)
+        groups = {"proprio": self.proprio_obs(), "rays": rays, "priv": priv, "critic_rays": critic_rays}
+        if cfg.expert_obs:
+            from reasan.experts.nav_expert import nav_expert_observation
+
+            groups["expert"] = nav_expert_observation(self)
+        return TensorDict(groups, batch_size=[n], device=self.device)
 
     def state_dict(self) -> dict:
         return {"levels": self.levels.cpu()}

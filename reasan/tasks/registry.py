@@ -98,6 +98,18 @@ def _nav_agent_cfg() -> RayAgentCfg:
     return RayAgentCfg(max_iterations=10000)
 
 
+def _nav_distill_cfg():
+    from reasan.tasks.nav import NavEnvCfg
+
+    return NavEnvCfg(expert_obs=True)
+
+
+def _nav_distill_agent_cfg():
+    from reasan.experts.distill import NavDistillAgentCfg
+
+    return NavDistillAgentCfg()
+
+
 TASKS: dict[str, TaskSpec] = {
     spec.name: spec
     for spec in (
@@ -116,6 +128,10 @@ TASKS: dict[str, TaskSpec] = {
                  _shield_distill_cfg, _shield_distill_agent_cfg, _shield_env),
         TaskSpec("nav", "Navigation over the frozen shield and loco: Scatter (+ ping-pong obstacles by level) "
                  "and Maze goals with Dijkstra guidance", "nav", _nav_cfg, _nav_agent_cfg, _nav_env),
+        TaskSpec("nav-distill", "Navigation by imitation: DAgger distillation of the map expert (reasan.experts: "
+                 "the scene's guidance, look-ahead, slowing for clearance and the goal) over the nav scene banks "
+                 "through the frozen shield; resumes in nav for PPO fine-tuning", "nav",
+                 _nav_distill_cfg, _nav_distill_agent_cfg, _nav_env),
     )
 }
 

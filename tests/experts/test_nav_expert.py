@@ -1,0 +1,91 @@
+"""The map expert as the nav task's teacher and as a scenario system: the "expert" group agrees with the env's
+guidance, a 2-iteration nav-distill run that nav resumes with PPO and reasan-export exports, one short "expert
+(map)" episode, and the line for a scene without a map."""
+
+import pytest
+import torch
+
+from reasan.cli.export import main as export_main
+from reasan.cli.train import main as train_main
+from reasan.errors import ReasanError
+from reasan.eval.scenarios import run_scenario
+from reasan.eval.systems import EXPERT, ScenarioCfg, make_systems
+from reasan.experts.guidance import GuidanceExpertCfg
+from reasan.experts.nav_expert import GuidanceExpertModel, unpack
+from reasan.paths import MODELS_DIR
+from reasan.tasks.nav import MAZE, NavEnv, NavEnvCfg
+
+SHIPPED = MODELS_DIR / "loco" / "policy.pt", MODELS_DIR / "shield" / "policy.pt"
+TINY = ["agent.model.rnn_hidden_dim=16", "agent.model.hidden_dims=[32,16,8]", "agent.actor_rays.conv_channels=[2,2,2]",
+        "agent.actor_rays.mlp_dims=[16,16]", "agent.actor_rays.out_dim=8", "agent.critic_rays.conv_channels=[2,2,2]",
+        "agent.critic_rays.mlp_dims=[16,16]", "agent.critic_rays.out_dim=8", "agent.num_steps_per_env=4",
+        "agent.ppo.num_mini_batches=2",
+        "env.scene.scatter_bank_size=2", "env.scene.maze_bank_size=2", "env.scene.pairs_per_layout=2",
+        "env.sim_device=cpu", "env.num_threads=1"]
+
+
+@pytest.fixture(scope="module")
+def shield(tmp_path_factory, tiny_policy):
+    return tiny_policy(tmp_path_factory.mktemp("shield") / "policy.pt", "shield", {"loco_model": "models/loco"})
+
+
+def test_expert_group_follows_the_env_guidance(shield):
+    cfg = NavEnvCfg(num_envs=4, backend="cpu", sim_device="cpu", num_threads=1, shield_model=str(shield),
+                    expert_obs=True)
+    cfg.scene.scatter_bank_size = cfg.scene.maze_bank_size = cfg.scene.pairs_per_layout = 2
+    env = NavEnv(cfg)
+    obs = env.reset()
+    assert obs["expert"].shape == (4, 3 + 2 * cfg.expert_path_points)
+    goal_b, clearance, _ = unpack(obs["expert"])
+    assert torch.allclose(goal_b, obs["proprio"][:, 6:8])
+    assert torch.allclose(clearance, env.layout.footprint_gaps(env.body.base_pos_w[:, :2]).amin(1))
+    teacher = GuidanceExpertModel(obs, {"teacher": ["expert"]}, "teacher", 3, **vars(GuidanceExpertCfg()))
+    command = teacher(obs)
+    yaw = env.body.base_yaw_rad
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    travel_w = torch.stack([c * command[:, 0] - s * command[:, 1], s * command[:, 0] + c * command[:, 1]], dim=1)
+    maze = env.env_type == MAZE
+    # in a maze corridor the command moves the way the maze's guidance points (the field's descent)
+    assert bool(((travel_w * env.guide_w).sum(1)[maze] > 0).all())
+
+
+def test_nav_distill_resumes_in_nav_and_exports(shield, tmp_path, capsys):
+    run, ppo_run, out = tmp_path / "distill", tmp_path / "ppo", tmp_path / "export"
+    common = ["--num-envs", "4", "--device", "cpu", "--backend", "cpu", "--shield", str(shield)]
+    sets = [x for kv in TINY for x in ("--set", kv)]
+    train_main(["nav-distill", "--max-iterations", "2", "--run-dir", str(run), *common, *sets,
+                "--set", "agent.distillation.gradient_length=4", "--set", "agent.expert_drives_iterations=1"])
+    ckpt = torch.load(run / "model_1.pt", weights_only=False)
+    assert ckpt["infos"]["algorithm"] == "distillation" and "actor_state_dict" in ckpt
+    assert "expert" in ckpt["infos"]["obs_dims"]
+    train_main(["nav", "--resume", str(run), "--max-iterations", "1", "--run-dir", str(ppo_run), *common, *sets,
+                "--set", "agent.ppo.num_learning_epochs=1"])
+    log = capsys.readouterr().out
+    assert "trained by distillation" in log
+    resumed = torch.load(ppo_run / "model_2.pt", weights_only=False)
+    assert resumed["infos"]["algorithm"] == "ppo" and resumed["infos"]["task"] == "nav"
+    export_main([str(run), "--out", str(out)])
+    assert (out / "policy.onnx").is_file() and (out / "policy.pt").is_file()
+
+
+@pytest.mark.skipif(not all(p.is_file() for p in SHIPPED), reason="needs the shipped loco and shield models")
+def test_expert_system_runs_a_short_episode_towards_the_goal():
+    cfg = ScenarioCfg(scenario="scasparse", episodes=2, episode_s=3.0, domain_rand=False)
+    systems = make_systems(["expert"])
+    assert systems[0].label == EXPERT and systems[0].top == "expert" and systems[0].nav is None
+    result = run_scenario(cfg, systems)
+    trace = result["traces"][EXPERT]
+    start, end = trace.arrays()["xy"][[0, -1]], trace.arrays()["goal"][0]
+    assert ((end[None] - start) ** 2).sum(-1).argmin() == 1  # it came closer to the goal
+    assert abs(trace.arrays()["command"][:, :2]).max() > 0.3
+
+
+@pytest.mark.skipif(not all(p.is_file() for p in SHIPPED), reason="needs the shipped loco and shield models")
+def test_a_scene_without_a_map_is_one_line(cli_error):
+    from reasan.cli import play
+
+    with pytest.raises(ReasanError, match="mesh scene .* has no occupancy grid") as err:
+        run_scenario(ScenarioCfg(scenario="mesh"), make_systems(["expert"]))
+    assert "\n" not in str(err.value)
+    line = cli_error(play.main, ["mesh", "--modules", "expert", "--episodes", "1"])
+    assert "expert (map)" in line and "occupancy grid" in line
