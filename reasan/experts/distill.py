@@ -1,8 +1,9 @@
-"""Distillation of the safety expert into the shield actor with rsl-rl's Distillation (DAgger), and the checkpoint
-conversions that let PPO fine-tune a distilled student and distillation start from a PPO actor.
+"""Distillation of an expert into a ray actor with rsl-rl's Distillation (DAgger): the safety expert into the
+shield, the map expert into the nav policy; and the checkpoint conversions that let PPO fine-tune a distilled
+student and distillation start from a PPO actor.
 
-The student is the shield's actor unchanged (ray CNN + LSTM + MLP, reasan.policies.ray_model), so a distilled
-checkpoint exports, deploys and trains upper modules like any shield. Checkpoints keep reasan's one format: the
+The student is the task's actor unchanged (ray CNN + LSTM + MLP, reasan.policies.ray_model), so a distilled
+checkpoint exports, deploys and trains upper modules like any PPO one. Checkpoints keep reasan's one format: the
 student's weights are saved as ``actor_state_dict``, with ``infos["algorithm"]`` naming what trained them.
 """
 
@@ -11,12 +12,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from reasan.errors import ReasanError
-from reasan.experts.safety import SafetyExpertCfg, check_cfg
+from reasan.experts import guidance, safety
+from reasan.experts.guidance import GuidanceExpertCfg
+from reasan.experts.safety import SafetyExpertCfg
 from reasan.experts.teacher import EXPERT_GROUP
 from reasan.policies.agent import ACTOR_OBS_GROUPS, RayAgentCfg
 
-EXPERTS = {"safety": "reasan.experts.teacher:SafetyExpertModel"}
+EXPERTS = {"safety": "reasan.experts.teacher:SafetyExpertModel",
+           "guidance": "reasan.experts.nav_expert:GuidanceExpertModel"}
 """Expert names (agent.expert_name) -> rsl-rl teacher classes."""
+EXPERT_CHECKS = {"safety": safety.check_cfg, "guidance": guidance.check_cfg}
+"""Expert names -> the check of their config (one-line errors)."""
 DISTILLATION, PPO = "distillation", "ppo"
 
 
@@ -33,13 +39,13 @@ class DistillationCfg:
 
 
 @dataclass
-class ShieldDistillAgentCfg(RayAgentCfg):
-    """The shield's agent (same actor, so checkpoints interchange with PPO's) trained by imitation of an expert."""
+class DistillAgentCfg(RayAgentCfg):
+    """A ray agent (same actor, so checkpoints interchange with PPO's) trained by imitation of an expert; a
+    subclass names the expert and adds its config as the field ``expert``."""
 
     max_iterations: int = 2000
     save_interval: int = 50
-    expert_name: str = "safety"
-    expert: SafetyExpertCfg = field(default_factory=SafetyExpertCfg)
+    expert_name: str = ""
     distillation: DistillationCfg = field(default_factory=DistillationCfg)
     expert_drives_iterations: int = 10
     """DAgger warm-up: the expert's commands drive the robots for this many iterations, then the student's."""
@@ -59,11 +65,33 @@ class ShieldDistillAgentCfg(RayAgentCfg):
         }
 
 
-def check_distill_cfg(cfg: ShieldDistillAgentCfg) -> None:
+@dataclass
+class ShieldDistillAgentCfg(DistillAgentCfg):
+    """The shield's agent imitating the privileged safety expert."""
+
+    expert_name: str = "safety"
+    expert: SafetyExpertCfg = field(default_factory=SafetyExpertCfg)
+
+
+@dataclass
+class NavDistillAgentCfg(DistillAgentCfg):
+    """The nav agent imitating the map expert (reasan.experts.guidance)."""
+
+    max_iterations: int = 3000
+    expert_name: str = "guidance"
+    expert: GuidanceExpertCfg = field(default_factory=GuidanceExpertCfg)
+
+
+def distill_agent_cfg_type(agent_cfg: dict) -> type[DistillAgentCfg]:
+    """The config class of a saved distillation agent config (by its expert)."""
+    return NavDistillAgentCfg if agent_cfg.get("expert_name") == "guidance" else ShieldDistillAgentCfg
+
+
+def check_distill_cfg(cfg: DistillAgentCfg) -> None:
     """One-line ReasanError for an unknown expert or settings the distillation cannot run with."""
     if cfg.expert_name not in EXPERTS:
         raise ReasanError(f"unknown expert {cfg.expert_name!r} (agent.expert_name); valid: {', '.join(EXPERTS)}")
-    check_cfg(cfg.expert)
+    EXPERT_CHECKS[cfg.expert_name](cfg.expert)
     if cfg.distillation.gradient_length < 1 or cfg.num_steps_per_env % cfg.distillation.gradient_length:
         raise ReasanError(f"agent.distillation.gradient_length={cfg.distillation.gradient_length} must divide "
                           f"agent.num_steps_per_env={cfg.num_steps_per_env}")
