@@ -100,3 +100,15 @@ def test_bad_config_and_mismatched_loco(tmp_path):
     onnx.save(model, str(tmp_path / "policy.onnx"))
     with pytest.raises(ReasanError, match="has joint_names entry 0 'RR_calf_joint'"):  # before the sim is built
         ShieldEnv(cfg("physics", loco_model=str(tmp_path)))
+
+
+def test_distillation_scene_starts_at_every_level_and_keeps_them():
+    cfg = get_task("shield-distill").env_cfg()
+    cfg.num_envs = 64
+    env = ShieldEnv(cfg)
+    levels = env.levels.clone()
+    assert cfg.expert_obs and len(set(levels.tolist())) >= 5  # all levels from the start, not 0
+    assert "expert" in env.get_observations().keys()
+    env.episode_length_buf[:] = 10  # episodes that end after 0.2 s are not demoted in distillation
+    env._update_levels(torch.arange(64))
+    assert torch.equal(env.levels, levels)
