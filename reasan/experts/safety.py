@@ -55,6 +55,11 @@ class SafetyExpertCfg:
     max_backward_m_s: float = 1.5
     max_lateral_m_s: float = 1.3
     """The box of commands the loco walks reliably (lateral commands beyond it trip its legs)."""
+    near_max_backward_m_s: float = 1.0
+    near_max_lateral_m_s: float = 1.0
+    """The box near obstacles, where a stumble is a collision: the loco is more precise at lower speeds."""
+    near_within_m: tuple[float, float] = (1.5, 2.5)
+    """Nearest footprint distances between which the box widens from the near limits to the full ones."""
     max_yaw_rate_rad_s: float = LOCO_COMMAND_LIMITS[2]
     turn_gain: float = 1.0
     """w_z = turn_gain x heading of the safe velocity while the filter bends the command; 0 keeps the input's."""
@@ -73,7 +78,8 @@ def check_cfg(cfg: SafetyExpertCfg) -> None:
             raise ReasanError(f"safety expert: {name}={value} must be positive (e.g. --set agent.expert.{name}=1.0)")
     if cfg.num_constraints < 1:
         raise ReasanError(f"safety expert: num_constraints={cfg.num_constraints} must be at least 1")
-    for name in ("max_forward_m_s", "max_backward_m_s", "max_lateral_m_s", "max_yaw_rate_rad_s", "robot_radius_m"):
+    for name in ("max_forward_m_s", "max_backward_m_s", "max_lateral_m_s", "max_yaw_rate_rad_s", "robot_radius_m",
+                 "near_max_backward_m_s", "near_max_lateral_m_s"):
         if getattr(cfg, name) < 0.0:
             raise ReasanError(f"safety expert: {name}={getattr(cfg, name)} must not be negative")
 
@@ -214,12 +220,22 @@ def velocity_obstacle_lines(cons: Constraints, vel_now_b: torch.Tensor, cfg: Saf
     return normal, vel_now_b[:, None, :] + u_vec
 
 
-def box_halfplanes(n: int, cfg: SafetyExpertCfg, device) -> tuple[torch.Tensor, torch.Tensor]:
-    """The walkable command box as four half-planes (n, 4, 2), (n, 4)."""
-    normals = torch.tensor([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]], device=device)
-    bounds = torch.tensor([-cfg.max_forward_m_s, -cfg.max_backward_m_s, -cfg.max_lateral_m_s, -cfg.max_lateral_m_s],
-                          device=device)
-    return normals.expand(n, -1, -1), bounds.expand(n, -1)
+def walkable_limits(cons: Constraints, cfg: SafetyExpertCfg) -> torch.Tensor:
+    """(N, 3) the box of commands (forward, backward, lateral m/s) per world: the near limits within
+    near_within_m[0] of an obstacle, the full ones beyond near_within_m[1], linear between (no jump to imitate)."""
+    nearest = cons.distance_m.amin(dim=1) if cons.distance_m.shape[1] else torch.full(cons.distance_m.shape[:1], math.inf)
+    lo, hi = cfg.near_within_m
+    far = ((torch.nan_to_num(nearest, posinf=1e3) - lo) / max(hi - lo, 1e-6)).clamp(0.0, 1.0)
+    backward = cfg.near_max_backward_m_s + far * (cfg.max_backward_m_s - cfg.near_max_backward_m_s)
+    lateral = cfg.near_max_lateral_m_s + far * (cfg.max_lateral_m_s - cfg.near_max_lateral_m_s)
+    return torch.stack([torch.full_like(far, cfg.max_forward_m_s), backward, lateral], dim=1)
+
+
+def box_halfplanes(limits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The walkable box (N, 3) (forward, backward, lateral m/s) as four half-planes (N, 4, 2), (N, 4)."""
+    normals = torch.tensor([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]], device=limits.device)
+    bounds = -torch.stack([limits[:, 0], limits[:, 1], limits[:, 2], limits[:, 2]], dim=1)
+    return normals.expand(limits.shape[0], -1, -1), bounds
 
 
 def nearest_feasible(target: torch.Tensor, normals: torch.Tensor, bounds: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -272,14 +288,15 @@ def safe_command(command: torch.Tensor, vel_now_b: torch.Tensor, cons: Constrain
     n = command.shape[0]
     lag = torch.as_tensor(cfg.lag_s if lag_s is None else lag_s, dtype=command.dtype, device=command.device)
     normals, bounds = barrier_halfplanes(cons, vel_now_b, lag.expand(n), cfg)
-    box_n, box_b = box_halfplanes(n, cfg, command.device)
+    limits = walkable_limits(cons, cfg)
+    box_n, box_b = box_halfplanes(limits)
     u, _ = nearest_feasible(command[:, :2], torch.cat([normals, box_n], 1), torch.cat([bounds, box_b], 1))
     # the box is hard: a squeeze's slack may lean out of it, the loco may not
-    u = torch.stack([u[:, 0].clamp(-cfg.max_backward_m_s, cfg.max_forward_m_s),
-                     u[:, 1].clamp(-cfg.max_lateral_m_s, cfg.max_lateral_m_s)], dim=1)
+    clip = lambda v: torch.stack([torch.maximum(torch.minimum(v[:, 0], limits[:, 0]), -limits[:, 1]),  # noqa: E731
+                                  torch.maximum(torch.minimum(v[:, 1], limits[:, 2]), -limits[:, 2])], dim=1)
+    u = clip(u)
     heading = torch.atan2(u[:, 1], u[:, 0])
-    walkable = torch.stack([command[:, 0].clamp(-cfg.max_backward_m_s, cfg.max_forward_m_s),
-                            command[:, 1].clamp(-cfg.max_lateral_m_s, cfg.max_lateral_m_s)], dim=1)
+    walkable = clip(command[:, :2])
     bent = (u - walkable).norm(dim=1) > cfg.bend_threshold_m_s  # bent by an obstacle, not by the box
     turn = bent & (heading.abs() < cfg.turn_below_rad) & (u.norm(dim=1) > cfg.bend_threshold_m_s) & (cfg.turn_gain > 0)
     wz = torch.where(turn, cfg.turn_gain * heading, command[:, 2]).clamp(-cfg.max_yaw_rate_rad_s, cfg.max_yaw_rate_rad_s)

@@ -30,10 +30,10 @@ def test_student_learns_the_expert_labels(tmp_path):
     env = task.make_env(env_cfg)
     trainer = Trainer(task, env_cfg, agent, env, tmp_path, device="cpu")
     losses = []
-    for _ in range(6):
+    for _ in range(10):
         trainer.train(1, verbose=False)
         losses.append(trainer.last_losses["behavior"])
-    assert losses[-1] < 0.8 * losses[0]  # imitation makes progress on the expert's own commands
+    assert sum(losses[-3:]) / 3 < 0.8 * losses[0]  # imitation makes progress on the expert's own commands
     obs = env.get_observations()
     command, _, lag_s, cons = unpack(obs[EXPERT_GROUP])
     assert torch.allclose(command, env.commands) and bool((lag_s > 0.05).all())

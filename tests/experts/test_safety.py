@@ -110,3 +110,11 @@ def test_velocity_obstacle_steps_out_of_a_straight_path():
     far = world([(CYL, (3.0, 2.5), (0.3, 0.3), 0.0, (-1.5, 0.0), True)])
     assert torch.allclose(run(far, (0.5, 0.0, 0.0), dynamic_margin_m=0.3, moving_rule="velocity_obstacle"),
                           torch.tensor([0.5, 0.0, 0.0]), atol=1e-4)
+
+
+def test_the_walkable_box_narrows_near_obstacles():
+    far = run(world([(CYL, (0.0, 5.0), (0.3, 0.3), 0.0, (0.0, 0.0), False)]), (-2.0, -2.0, 0.0), turn_gain=0.0)
+    assert far[0].item() == pytest.approx(-1.5, abs=1e-4) and far[1].item() == pytest.approx(-1.3, abs=1e-4)
+    # 1.2 m from a footprint (within near_within_m[0]): the near limits, 1.0 m/s back and sideways
+    near = run(world([(CYL, (0.0, 1.5), (0.3, 0.3), 0.0, (0.0, 0.0), False)]), (-2.0, -2.0, 0.0), turn_gain=0.0)
+    assert near[0].item() == pytest.approx(-1.0, abs=1e-4) and near[1].item() == pytest.approx(-1.0, abs=1e-4)
