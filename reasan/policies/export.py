@@ -22,8 +22,9 @@ from reasan.policies.runners import build_actor
 from reasan.errors import ReasanError
 from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
 
-PARITY_TOLERANCE = 1e-5
-"""Max abs difference allowed between torch and ONNX Runtime over a rollout."""
+PARITY_TOLERANCE = 5e-5
+"""Max abs difference allowed between torch and ONNX Runtime over a rollout. The rollout feeds N(0, 1) inputs, far
+outside the rays' [0, 1], so outputs of a few m/s carry float32 rounding of a few 1e-5 over 50 LSTM steps."""
 
 
 def export_onnx(actor, path: Path, metadata: dict) -> None:

@@ -65,7 +65,7 @@ def test_rollout_parity_direct(exported, checkpoint_path):
     ckpt = load_checkpoint(checkpoint_path)
     actor = build_actor(ckpt["infos"], ckpt["actor_state_dict"])
     err = rollout_parity(actor, exported / "policy.onnx", steps=50)
-    assert err <= PARITY_TOLERANCE == 1e-5
+    assert err <= PARITY_TOLERANCE == 5e-5
 
 
 def test_onnx_and_torch_policies_agree_on_env_rollout(exported, trained_run, make_loco_cfg):
