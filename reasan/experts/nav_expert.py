@@ -9,13 +9,12 @@ guidance of reasan.experts.guidance_map) and drives the frozen shield and loco i
 from __future__ import annotations
 
 import torch
-import torch.nn as nn
 
 from reasan.deploy.policy import Policy
 from reasan.errors import ReasanError
 from reasan.experts.guidance import GuidanceExpertCfg, check_cfg, follow_command, path_ahead
 from reasan.experts.guidance_map import GuidanceMapCfg, layout_guidance
-from reasan.experts.teacher import EXPERT_GROUP
+from reasan.experts.teacher import EXPERT_GROUP, ExpertTeacher
 from reasan.interface import NUM_RAYS
 
 HEAD_DIM = 3
@@ -41,35 +40,16 @@ def unpack(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]
     return obs[:, 0:2], obs[:, 2], obs[:, HEAD_DIM:].reshape(obs.shape[0], -1, 2)
 
 
-class GuidanceExpertModel(nn.Module):
-    """rsl-rl teacher model (Distillation's ``teacher`` class): the map expert over the "expert" group of the nav
-    task. Built as rsl-rl builds models, ``(obs, obs_groups, obs_set, output_dim, **cfg)`` with cfg the fields of
-    GuidanceExpertCfg; it has no parameters and no state."""
+class GuidanceExpertModel(ExpertTeacher):
+    """The map expert over the nav task's "expert" group (reasan.experts.teacher.ExpertTeacher)."""
 
-    is_recurrent = False
-
-    def __init__(self, obs, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int, **cfg):
-        super().__init__()
-        if list(obs_groups[obs_set]) != [EXPERT_GROUP]:
-            raise ValueError(f"the guidance expert reads the observation group {EXPERT_GROUP!r} alone, got "
-                             f"{obs_groups[obs_set]} (set env.expert_obs=true)")
-        if output_dim != 3:
-            raise ValueError(f"the guidance expert outputs 3 command components, not {output_dim}")
-        self.cfg = GuidanceExpertCfg(**cfg)
-        check_cfg(self.cfg)
+    name = "guidance expert"
+    cfg_type = GuidanceExpertCfg
+    check = staticmethod(check_cfg)
 
     def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
         goal_b, clearance_m, path_b = unpack(obs[EXPERT_GROUP])
         return follow_command(path_b, goal_b, clearance_m, self.cfg)
-
-    def reset(self, dones=None, hidden_state=None) -> None:
-        """Stateless."""
-
-    def get_hidden_state(self):
-        return None
-
-    def detach_hidden_state(self, dones=None) -> None:
-        """Stateless."""
 
 
 def nav_expert_observation(env) -> torch.Tensor:

@@ -42,27 +42,23 @@ def unpack(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor,
     return obs[:, 0:3], obs[:, 3:6], obs[:, 6], cons
 
 
-class SafetyExpertModel(nn.Module):
-    """rsl-rl teacher model (Distillation's ``teacher`` class): the safety filter over the "expert" group.
-
-    Built as rsl-rl builds models, ``(obs, obs_groups, obs_set, output_dim, **cfg)`` with cfg the fields of
-    SafetyExpertCfg; it has no parameters and no state."""
+class ExpertTeacher(nn.Module):
+    """Base of the rsl-rl teacher models (Distillation's ``teacher`` class): a parameter-free, stateless function of
+    the "expert" observation group. Built as rsl-rl builds models, ``(obs, obs_groups, obs_set, output_dim, **cfg)``
+    with cfg the fields of ``cfg_type``, checked by ``check``."""
 
     is_recurrent = False
+    name = "expert"
 
     def __init__(self, obs, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int, **cfg):
         super().__init__()
         if list(obs_groups[obs_set]) != [EXPERT_GROUP]:
-            raise ValueError(f"the safety expert reads the observation group {EXPERT_GROUP!r} alone, got "
+            raise ValueError(f"the {self.name} reads the observation group {EXPERT_GROUP!r} alone, got "
                              f"{obs_groups[obs_set]} (set env.expert_obs=true)")
         if output_dim != 3:
-            raise ValueError(f"the safety expert outputs 3 command components, not {output_dim}")
-        self.cfg = SafetyExpertCfg(**cfg)
-        check_cfg(self.cfg)
-
-    def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
-        command, vel_b, lag_s, cons = unpack(obs[EXPERT_GROUP])
-        return safe_command(command, vel_b, cons, self.cfg, lag_s=lag_s)
+            raise ValueError(f"the {self.name} outputs 3 command components, not {output_dim}")
+        self.cfg = self.cfg_type(**cfg)
+        self.check(self.cfg)
 
     def reset(self, dones=None, hidden_state=None) -> None:
         """Stateless."""
@@ -72,6 +68,18 @@ class SafetyExpertModel(nn.Module):
 
     def detach_hidden_state(self, dones=None) -> None:
         """Stateless."""
+
+
+class SafetyExpertModel(ExpertTeacher):
+    """The safety filter over the shield task's "expert" group."""
+
+    name = "safety expert"
+    cfg_type = SafetyExpertCfg
+    check = staticmethod(check_cfg)
+
+    def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
+        command, vel_b, lag_s, cons = unpack(obs[EXPERT_GROUP])
+        return safe_command(command, vel_b, cons, self.cfg, lag_s=lag_s)
 
 
 class PrivilegedShield(Policy):
