@@ -5,7 +5,7 @@ place of the goal cell); the command heads for the point ``lookahead_m`` along t
 projection onto it (``carrot``), which rounds corners and staircases that the local cell direction zigzags
 through. Its speed is the nav's limit, lowered near the goal, near obstacles (the clearance) and while the
 travel direction is far from the robot's front; the yaw rate turns the robot towards the travel direction (the
-loco walks forward best and turns slowly, so the gains are moderate). All functions are batched over worlds and
+loco walks forward best and turns slowly, so the yaw gain is high). All functions are batched over worlds and
 work in the robot's yaw frame (robot at the origin, +x its front) unless a name says _w.
 """
 
@@ -22,8 +22,9 @@ from reasan.scene.guidance import BatchedGuidance
 
 @dataclass
 class GuidanceExpertCfg:
-    max_speed_m_s: float = 1.0
-    """Speed along the path where nothing slows it (the nav's limit; the loco clamps beyond its own)."""
+    max_speed_m_s: float = 1.5
+    """Speed along the path where nothing slows it (the goal-direction command's 1.5 m/s: ScaSparse's 10-15 m in 15 s
+    need ~1 m/s on average, and the loco tracks 1.5 m/s forward)."""
     lookahead_m: float = 1.0
     """Arc length along the field's path from the robot's projection to the point the command heads for."""
     goal_speed_gain_1_s: float = 1.0
@@ -31,16 +32,20 @@ class GuidanceExpertCfg:
     stop_radius_m: float = 0.3
     """Within this of the goal the robot no longer turns."""
     slow_clearance_m: float = 0.3
-    full_speed_clearance_m: float = 0.7
-    """Clearance (base centre to the nearest obstacle footprint) from which the speed ramps up linearly to full."""
+    full_speed_clearance_m: float = 1.2
+    """Clearance (base centre to the nearest obstacle footprint) from which the speed ramps up linearly to full: a
+    maze corridor's ~0.8 m gives ~0.8 m/s (faster crashed into walls), open ground the full speed."""
     min_speed_fraction: float = 0.3
     """Speed fraction kept at or below slow_clearance_m (the shield keeps it off the obstacle)."""
-    misaligned_speed_fraction: float = 0.4
-    """Speed fraction when the travel direction is straight behind; linear in the heading error up to it."""
-    yaw_gain: float = 1.0
+    misaligned_speed_fraction: float = 0.6
+    """Speed fraction when the travel direction is straight behind; linear in the heading error up to it. The robot
+    walks sideways or backwards while it turns (waiting for the turn would take seconds)."""
+    yaw_gain: float = 3.0
     """w_z = yaw_gain x heading error of the travel direction, rad/s per rad."""
-    max_yaw_rate_rad_s: float = 1.0
-    max_lateral_m_s: float = 0.8
+    max_yaw_rate_rad_s: float = 3.0
+    """The loco's own limit: it achieves only ~0.15 of the commanded yaw rate (3 rad/s turns it ~0.4 rad/s, 1 rad/s
+    hardly at all), so the gain and the cap are high."""
+    max_lateral_m_s: float = 1.0
     max_backward_m_s: float = 0.8
     """The velocity is scaled down (its direction kept) to these limits of the loco's comfortable box."""
 

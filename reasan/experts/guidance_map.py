@@ -23,8 +23,10 @@ from reasan.scene.layouts import BOX, ObstacleLayout, footprint_distance
 @dataclass
 class GuidanceMapCfg:
     cell_m: float = 0.25
-    inflate_m: float = 0.5
-    """Cells whose centre is this close to a static footprint are off the path (the feasibility check's 0.5 m)."""
+    inflate_m: float = 0.65
+    """Cells whose centre is this close to a static footprint are off the path: the robot's half length (~0.35 m)
+    plus room for the sideways drift of a slow turn (0.5 m collided more in Maze and ScaSparse); a 1.75 m maze
+    corridor keeps its middle cells."""
     blocked_m: float = 0.05
     """Cells whose centre is this close are inside an obstacle: not even the way back leads through them."""
     margin_m: float = 2.0

@@ -44,7 +44,7 @@ def test_near_the_goal_slower():
     field = corridor()
     goal = (9.875, 0.375)
     cmd = command_in(field, (9.875 - 0.5, 0.375), 0.0, goal)
-    assert cmd[0].item() == pytest.approx(CFG.goal_speed_gain_1_s * 0.5, abs=1e-5)  # 0.5 m/s < 1 m/s
+    assert cmd[0].item() == pytest.approx(CFG.goal_speed_gain_1_s * 0.5, abs=1e-5)  # 0.5 m/s < 1.5 m/s
     assert cmd[1].abs().item() < 1e-5
 
 
@@ -61,7 +61,9 @@ def test_yaw_turns_toward_travel_and_forward_speed_waits():
     field = corridor()
     # facing +y while the corridor runs +x: travel is to the robot's right (-y in its frame)
     cmd = command_in(field, (1.125, 0.375), math.pi / 2, (9.875, 0.375))
-    expect_speed = CFG.max_speed_m_s * (1.0 - (1.0 - CFG.misaligned_speed_fraction) * 0.5)
+    # 1.5 m/s x (1 - 0.4 x 0.5) = 1.2 m/s along travel, all of it lateral: scaled to the 1 m/s lateral limit
+    expect_speed = min(CFG.max_speed_m_s * (1.0 - (1.0 - CFG.misaligned_speed_fraction) * 0.5), CFG.max_lateral_m_s)
+    assert expect_speed == pytest.approx(1.0)
     assert cmd[0].abs().item() < 1e-5
     assert cmd[1].item() == pytest.approx(-expect_speed, abs=1e-5)
     assert cmd[2].item() == pytest.approx(-min(CFG.yaw_gain * math.pi / 2, CFG.max_yaw_rate_rad_s), abs=1e-5)
