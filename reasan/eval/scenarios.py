@@ -19,8 +19,8 @@ Scenarios (scenes from reasan/cfg/scenes/*.toml, one parallel world per episode)
   routes; 40 s. MuJoCo collides with its convex pieces, the rays see them through a BVH (reasan.eval.scene_rays).
 
 Systems (``--modules``): REASAN (nav -> shield -> loco), expert (map) (the map expert of reasan.experts.nav_expert
-on the scene's ground-truth guidance in place of nav), REA (the shield with the goal-direction command as its
-input), pass-through (the goal-direction command straight to loco), End2End (needs a model; this version has
+on the scene's ground-truth guidance in place of nav; expert (map, no shield) drives loco directly), REA (the
+shield with the goal-direction command as its input), pass-through (the goal-direction command straight to loco), End2End (needs a model; this version has
 no task that trains one). The goal-direction command (``goal_command``): straight towards the goal at
 min(1.5 m/s, |goal| x 1/s) (|v_y| <= 1 m/s, v_x >= -1 m/s), turning to face it at 1.5 x bearing (at most
 1.5 rad/s) beyond 0.5 m.

@@ -12,9 +12,9 @@ SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot", "m
 EPISODE_S = {"scasparse": 15.0, "scadense": 15.0, "maze": 30.0, "dymaze": 30.0, "hold": 15.0, "multirobot": 30.0,
              "mesh": 40.0}
 REASAN, REA, PASS_THROUGH, END2END, CBF = "REASAN", "REA", "pass-through", "End2End", "CBF, no learning"
-EXPERT = "expert (map)"
+EXPERT, EXPERT_DIRECT = "expert (map)", "expert (map, no shield)"
 MODULE_NAMES = {"reasan": REASAN, "rea": REA, "pass-through": PASS_THROUGH, "passthrough": PASS_THROUGH,
-                "end2end": END2END, "cbf": CBF, "expert": EXPERT}
+                "end2end": END2END, "cbf": CBF, "expert": EXPERT, "expert-direct": EXPERT_DIRECT}
 """--modules names (case-insensitive) -> system labels."""
 RAY_SOURCES = ("gt", "estimator")
 STATIC_RAYS = ("auto", "bvh", "primitives")
@@ -112,12 +112,12 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
     for name in modules:
         label = MODULE_NAMES.get(str(name).strip().lower())
         if label is None:
-            raise ReasanError(f"unknown module set {name!r}; valid --modules: reasan, rea, cbf, expert, pass-through, "
-                              f"end2end")
+            raise ReasanError(f"unknown module set {name!r}; valid --modules: reasan, rea, cbf, expert, "
+                              f"expert-direct, pass-through, end2end")
         if label not in labels:
             labels.append(label)
     if not labels:
-        raise ReasanError("--modules is empty; valid: reasan, rea, cbf, expert, pass-through, end2end")
+        raise ReasanError("--modules is empty; valid: reasan, rea, cbf, expert, expert-direct, pass-through, end2end")
     loco_path = require("loco", loco or models_dir / "loco", "every system", "--loco")
     systems = []
     for label in labels:
@@ -127,7 +127,7 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
             raise ReasanError(f"End2End: {where} this version has no end-to-end task that trains or runs one "
                               f"(`reasan-train --help` lists the tasks); run reasan, rea or pass-through")
         est = None
-        if rays == "estimator" and label not in (PASS_THROUGH,):
+        if rays == "estimator" and label not in (PASS_THROUGH, EXPERT_DIRECT):  # these read no rays
             est = require("estimator", estimator or models_dir / "estimator", f"--rays estimator ({label})",
                           "--estimator")
         if label == REASAN:
@@ -137,6 +137,8 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
         elif label in (REA, EXPERT):
             systems.append(System(label, "expert" if label == EXPERT else "goal", loco_path,
                                   require("shield", shield or models_dir / "shield", label, "--shield"), None, est))
+        elif label == EXPERT_DIRECT:  # the map expert straight to the loco: what the shield costs the expert
+            systems.append(System(label, "expert", loco_path))
         else:  # pass-through, CBF: no learned module above the loco
             systems.append(System(label, "goal", loco_path, estimator=est if label == CBF else None))
     return systems

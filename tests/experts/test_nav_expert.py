@@ -1,7 +1,8 @@
 """The map expert as the nav task's teacher and as a scenario system: the "expert" group agrees with the env's
-guidance, a 2-iteration nav-distill run that nav resumes with PPO and reasan-export exports, one short "expert
-(map)" episode, and the line for a scene without a map."""
+guidance, a 2-iteration nav-distill run that nav resumes with PPO and reasan-export exports, one short episode of
+"expert (map)" and of the expert without the shield, and the line for a scene without a map."""
 
+import numpy as np
 import pytest
 import torch
 
@@ -9,7 +10,7 @@ from reasan.cli.export import main as export_main
 from reasan.cli.train import main as train_main
 from reasan.errors import ReasanError
 from reasan.eval.scenarios import run_scenario
-from reasan.eval.systems import EXPERT, ScenarioCfg, make_systems
+from reasan.eval.systems import EXPERT, EXPERT_DIRECT, ScenarioCfg, make_systems
 from reasan.experts.guidance import GuidanceExpertCfg
 from reasan.experts.nav_expert import GuidanceExpertModel, unpack
 from reasan.paths import MODELS_DIR
@@ -69,15 +70,20 @@ def test_nav_distill_resumes_in_nav_and_exports(shield, tmp_path, capsys):
 
 
 @pytest.mark.skipif(not all(p.is_file() for p in SHIPPED), reason="needs the shipped loco and shield models")
-def test_expert_system_runs_a_short_episode_towards_the_goal():
+def test_expert_systems_run_a_short_episode_towards_the_goal():
     cfg = ScenarioCfg(scenario="scasparse", episodes=2, episode_s=3.0, domain_rand=False)
-    systems = make_systems(["expert"])
-    assert systems[0].label == EXPERT and systems[0].top == "expert" and systems[0].nav is None
+    systems = make_systems(["expert", "expert-direct"])
+    assert [s.label for s in systems] == [EXPERT, EXPERT_DIRECT]
+    assert all(s.top == "expert" and s.nav is None for s in systems)
+    assert systems[0].shield is not None and systems[1].shield is None
     result = run_scenario(cfg, systems)
-    trace = result["traces"][EXPERT]
-    start, end = trace.arrays()["xy"][[0, -1]], trace.arrays()["goal"][0]
-    assert ((end[None] - start) ** 2).sum(-1).argmin() == 1  # it came closer to the goal
-    assert abs(trace.arrays()["command"][:, :2]).max() > 0.3
+    for label in (EXPERT, EXPERT_DIRECT):
+        trace = result["traces"][label].arrays()
+        start, end = trace["xy"][[0, -1]], trace["goal"][0]
+        assert ((end[None] - start) ** 2).sum(-1).argmin() == 1  # it came closer to the goal
+        assert abs(trace["command"][:, :2]).max() > 0.3
+    direct = result["traces"][EXPERT_DIRECT].arrays()
+    assert np.array_equal(direct["command"], direct["output"])  # nothing between the expert and the loco
 
 
 @pytest.mark.skipif(not all(p.is_file() for p in SHIPPED), reason="needs the shipped loco and shield models")
