@@ -20,7 +20,7 @@ def line_chart(series: dict[str, list[tuple[float, float]]], x_label: str, y_lab
     if not series or not any(series.values()):
         raise ValueError("line_chart needs at least one series with a point")
     w, h = size_px
-    left, right, top, bottom = 64, 180, 36, 48
+    left, right, top, bottom = 64, 190, 52, 48
     img = Image.new("RGB", (w, h), (255, 255, 255))
     d = ImageDraw.Draw(img)
     x_max = max(x for pts in series.values() for x, _ in pts) * 1.05 or 1.0
@@ -38,7 +38,7 @@ def line_chart(series: dict[str, list[tuple[float, float]]], x_label: str, y_lab
     if bar is not None:
         for x in range(left, w - right, 12):
             d.line([(x, py(bar)), (min(x + 6, w - right), py(bar))], fill=(120, 120, 120), width=1)
-        d.text((w - right + 6, py(bar) - 6), f"floor {bar:g}", fill=TEXT)
+        d.text((left + 6, py(bar) - 14), f"floor {bar:g}", fill=TEXT)
     for i, (label, pts) in enumerate(series.items()):
         color = COLORS[i % len(COLORS)]
         pts = sorted(pts)
@@ -49,9 +49,9 @@ def line_chart(series: dict[str, list[tuple[float, float]]], x_label: str, y_lab
             d.ellipse([x - 4, y - 4, x + 4, y + 4], fill=color)
         d.rectangle([w - right + 8, top + 20 * i + 4, w - right + 20, top + 20 * i + 16], fill=color)
         d.text((w - right + 26, top + 20 * i + 4), label, fill=TEXT)
-    d.text((left, 10), title, fill=TEXT)
+    d.text((left, 8), title, fill=TEXT)
     d.text(((w - right + left) // 2 - 40, h - 20), x_label, fill=TEXT)
-    d.text((8, top - 22), y_label, fill=TEXT)
+    d.text((8, top - 20), y_label, fill=TEXT)
     return np.asarray(img)
 
 
