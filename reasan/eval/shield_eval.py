@@ -38,8 +38,8 @@ from reasan.scene.motion import MotionCfg
 from reasan.tasks.bodies import loco_policy_path
 from reasan.tasks.shield import PROPRIO_DIM, ShieldEnv, ShieldEnvCfg
 from reasan.interface import NUM_RAYS
+from reasan.paths import MODELS_DIR
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 DEFAULT_SHIELD = MODELS_DIR / "shield"
 DEFAULT_LOCO = MODELS_DIR / "loco"
 SCENARIOS = ("herding", "softchase", "free_space")
