@@ -63,6 +63,8 @@ class SafetyExpertCfg:
     max_yaw_rate_rad_s: float = LOCO_COMMAND_LIMITS[2]
     turn_gain: float = 1.0
     """w_z = turn_gain x heading of the safe velocity while the filter bends the command; 0 keeps the input's."""
+    turn_for_moving_within_m: float = 2.0
+    """Turn towards the escape only while a moving obstacle is this near (static ones never override the yaw)."""
     turn_below_rad: float = 0.5 * math.pi
     """Turn only towards escape headings within this angle of the front (the loco turns too slowly to about-face)."""
     bend_threshold_m_s: float = 0.2
@@ -298,6 +300,9 @@ def safe_command(command: torch.Tensor, vel_now_b: torch.Tensor, cons: Constrain
     heading = torch.atan2(u[:, 1], u[:, 0])
     walkable = clip(command[:, :2])
     bent = (u - walkable).norm(dim=1) > cfg.bend_threshold_m_s  # bent by an obstacle, not by the box
-    turn = bent & (heading.abs() < cfg.turn_below_rad) & (u.norm(dim=1) > cfg.bend_threshold_m_s) & (cfg.turn_gain > 0)
+    # only a chaser is worth turning for: along walls the input's own yaw (a navigator's turn at a corner) stays
+    chaser_near = (cons.dynamic & (cons.distance_m < cfg.turn_for_moving_within_m)).any(dim=1)
+    turn = bent & chaser_near & (heading.abs() < cfg.turn_below_rad) & (u.norm(dim=1) > cfg.bend_threshold_m_s) \
+        & (cfg.turn_gain > 0)
     wz = torch.where(turn, cfg.turn_gain * heading, command[:, 2]).clamp(-cfg.max_yaw_rate_rad_s, cfg.max_yaw_rate_rad_s)
     return torch.cat([u, wz[:, None]], dim=1)

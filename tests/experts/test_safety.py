@@ -118,3 +118,12 @@ def test_the_walkable_box_narrows_near_obstacles():
     # 1.2 m from a footprint (within near_within_m[0]): the near limits, 1.0 m/s back and sideways
     near = run(world([(CYL, (0.0, 1.5), (0.3, 0.3), 0.0, (0.0, 0.0), False)]), (-2.0, -2.0, 0.0), turn_gain=0.0)
     assert near[0].item() == pytest.approx(-1.0, abs=1e-4) and near[1].item() == pytest.approx(-1.0, abs=1e-4)
+
+
+def test_yaw_follows_the_input_along_walls_and_turns_only_for_chasers():
+    wall = world([(BOX, (0.0, 0.9), (5.0, 0.1), 0.0, (0.0, 0.0), False)])
+    out = run(wall, (0.5, 1.0, 0.8))  # bent sideways by a static wall: the input's yaw rate stays
+    assert out[2].item() == pytest.approx(0.8, abs=1e-5) and out[1].item() < 0.5
+    chaser = world([(CYL, (-1.5, 0.3), (0.3, 0.3), 0.0, (1.0, 0.0), True)])
+    escaped = run(chaser, (0.0, 0.0, 0.8), moving_rule="barrier")  # bent by a chaser: turn towards the escape
+    assert escaped[2].item() != pytest.approx(0.8, abs=1e-3)
