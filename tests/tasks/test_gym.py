@@ -26,7 +26,9 @@ NUM_ENVS = 4
 EPISODE_STEPS = 5
 SMALL = dict(backend="cpu", sim_device="cpu", num_threads=1, episode_length_s=EPISODE_STEPS * go2.POLICY_DT_S)
 SMALL_SCENES = {"shield": ["scene.bank_size=2"], "shield-stage2": ["scene.bank_size=2"],
-                "nav": ["scene.scatter_bank_size=2", "scene.maze_bank_size=2"]}
+                "shield-distill": ["scene.bank_size=2"],
+                "nav": ["scene.scatter_bank_size=2", "scene.maze_bank_size=2"],
+                "nav-distill": ["scene.scatter_bank_size=2", "scene.maze_bank_size=2"]}
 OBS_SIZES = {"loco": {"actor": 45, "critic": 88},
              "shield": {"proprio": 12, "rays": 180, "priv": 6, "critic_rays": 540},
              "nav": {"proprio": 11, "rays": 180, "priv": 5, "critic_rays": 540}}
@@ -50,8 +52,12 @@ def test_random_actions_through_autoresets(env_id):
     envs = make(env_id)
     assert isinstance(envs, VectorEnv) and envs.num_envs == NUM_ENVS
     assert envs.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
-    sizes = OBS_SIZES[TASKS[reasan.gym.GYM_IDS[env_id]].family]
+    task = TASKS[reasan.gym.GYM_IDS[env_id]]
+    sizes = dict(OBS_SIZES[task.family])
     single, batched = envs.single_observation_space, envs.observation_space
+    if getattr(task.env_cfg(), "expert_obs", False):  # a distillation task adds its teacher's privileged group
+        sizes["expert"] = int(single["expert"].shape[0])
+        assert sizes["expert"] > 0
     assert isinstance(single, gymnasium.spaces.Dict) and list(single) == list(sizes)
     for group, size in sizes.items():
         assert single[group].shape == (size,) and single[group].dtype == np.float32
