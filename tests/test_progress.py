@@ -35,7 +35,8 @@ def test_a_terminal_gets_a_bar_in_simulated_seconds_with_an_eta(policy, monkeypa
     monkeypatch.setattr(sys, "stderr", screen)
     run_tour(policy, segments=TOUR)
     drawn = screen.getvalue()
-    assert "walk tour" in drawn and "1.0/1.0 sim s" in drawn and "<" in drawn  # done/total [elapsed<remaining]
+    # done/total [elapsed<remaining]; how far it got before the bar was cleared depends on tqdm's refresh timing
+    assert "walk tour" in drawn and "/1.0 sim s" in drawn and "<" in drawn
 
 
 def test_quiet_or_a_pipe_gets_no_bar(policy, monkeypatch):

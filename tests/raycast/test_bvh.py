@@ -173,4 +173,5 @@ def test_bench_maze_prints_a_row(capsys):
     bench.main(["raycast", "--scene", "maze", "--num-worlds", "1", "--device", "cpu"])
     lines = [line.split() for line in capsys.readouterr().out.splitlines()]
     row = next(cells for cells in lines if cells and cells[0] == "1")
-    assert len(row) == 9 and 700 < float(row[1]) < 900 and all(float(c) > 0 for c in row[2:])
+    # the BVH build of one world can round to 0.00 s; every per-call time must be positive
+    assert len(row) == 9 and 700 < float(row[1]) < 900 and float(row[2]) >= 0 and all(float(c) > 0 for c in row[3:])
