@@ -1,6 +1,7 @@
 """reasan-bench sim|shield|raycast|update|pipeline|estimator: env-steps/s of the loco task (physics only, + policy
-inference, + PPO training), a profile of its PPO iteration (phases, host syncs, operators) and of the shield task in both fidelities; ray-casting ms per call; deployed-pipeline latency per
-50 Hz tick and module on one CPU core; exported estimators' validation loss, ray error and latency side by side."""
+inference, + PPO training) and of the shield task in both fidelities; ray-casting ms per call; a profile of one loco
+PPO iteration (phases, host syncs, operators); deployed-pipeline latency per 50 Hz tick and module on one CPU core;
+exported estimators' validation loss, ray error and latency side by side."""
 
 from __future__ import annotations
 

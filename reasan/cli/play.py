@@ -132,7 +132,8 @@ def run_nav_scenario(args) -> dict:
                                 episode_s=args.episode_s, robots=args.robots, onnx=args.onnx,
                                 mesh_scene=args.mesh_scene and str(args.mesh_scene), static_rays=args.static_rays)
     scenario_systems.check_cfg(cfg)
-    systems = scenario_systems.make_systems((args.modules or "reasan").split(","), args.models_dir, rays=args.rays, **_model_paths(args))
+    systems = scenario_systems.make_systems((args.modules or "reasan").split(","), args.models_dir, rays=args.rays,
+                                            **_model_paths(args))
     scenario_systems.check_systems(cfg, systems)
     if cfg.scenario == "mesh":  # read and check the mesh and its routes before any work
         from reasan.eval.scene_batch import mesh_routes

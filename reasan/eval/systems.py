@@ -146,11 +146,12 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
 
 def check_systems(cfg: ScenarioCfg, systems: list[System]) -> None:
     """One-line ReasanError for a system the scenario cannot run, before any work."""
+    from reasan.eval.scene_batch import mesh_scene_path
     from reasan.experts.nav_expert import check_servable
 
     for s in systems:
         if s.top == "expert":
-            check_servable(cfg.scenario, cfg.mesh_scene or "reasan/cfg/scenes/office.toml")
+            check_servable(cfg.scenario, str(mesh_scene_path(cfg)), s.label)
         if cfg.onnx and (s.top == "expert" or s.label == CBF):
             raise ReasanError(f"the {s.label!r} row has no ONNX model: run it without --onnx")
 

@@ -19,7 +19,6 @@ from reasan.interface import NUM_RAYS
 
 HEAD_DIM = 3
 """goal (x, y) in the yaw frame, m (2); clearance, m (1); then the path points (x, y) in the yaw frame, m."""
-EXPERT_LABEL = "expert (map)"
 
 
 def _to_yaw_frame(xy_w: torch.Tensor, yaw_rad: torch.Tensor) -> torch.Tensor:
@@ -101,9 +100,10 @@ class MapExpertNav(Policy):
         return follow_command(_to_yaw_frame(path_w - pos[:, None, :], yaw), proprio[:, 6:8], w.clearance, self.cfg)
 
 
-def check_servable(scenario: str, mesh_scene: str) -> None:
-    """One-line ReasanError where the map expert has no map: a mesh scene has no obstacle primitives to grid."""
+def check_servable(scenario: str, mesh_scene: str, label: str) -> None:
+    """One-line ReasanError where the map expert (the system ``label``) has no map: a mesh scene has no obstacle
+    primitives to grid."""
     if scenario == "mesh":
-        raise ReasanError(f"{EXPERT_LABEL}: the mesh scene {mesh_scene!r} has no occupancy grid (no obstacle "
+        raise ReasanError(f"{label}: the mesh scene {mesh_scene!r} has no occupancy grid (no obstacle "
                           f"primitives to build the expert's guidance from); run the expert in scasparse, scadense, "
                           f"maze, dymaze, hold or multirobot")

@@ -79,7 +79,6 @@ class RayCbfShield(Policy):
     def for_loco(batch: int, loco_model, cfg: RayCbfCfg | None = None, device="cpu") -> "RayCbfShield":
         """A filter that knows the lag of the loco at ``loco_model`` (its response.json, where it has one)."""
         import dataclasses
-        import json
         from pathlib import Path
 
         from reasan.experts.safety import lag_from_response
@@ -87,9 +86,8 @@ class RayCbfShield(Policy):
         cfg = cfg or RayCbfCfg()
         folder = Path(loco_model) if Path(loco_model).is_dir() else Path(loco_model).parent
         response = folder / "response.json"
-        if response.is_file():
-            cfg = dataclasses.replace(cfg, expert=dataclasses.replace(
-                cfg.expert, lag_s=lag_from_response(json.loads(response.read_text()))))
+        if response.is_file():  # else the cfg's own lag stays
+            cfg = dataclasses.replace(cfg, expert=dataclasses.replace(cfg.expert, lag_s=lag_from_response(response)))
         return RayCbfShield(batch, cfg, device)
 
     def reset(self, mask=None) -> None:

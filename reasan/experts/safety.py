@@ -21,10 +21,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from pathlib import Path
+
 import torch
 
 from reasan.errors import ReasanError
 from reasan.interface import LOCO_COMMAND_LIMITS
+from reasan.sim.kinematic import ResponseModel
 
 MOVING_RULES = ("barrier", "velocity_obstacle")
 _FEASIBLE_TOL = 1e-4
@@ -42,7 +45,7 @@ class SafetyExpertCfg:
     """Half the Go2's length with its feet: the base centre's clearance that keeps the body off an obstacle."""
     lag_s: float = 0.7
     """Time constant of the loco's velocity response, s, where a caller gives none per robot
-    (lag_from_response reads it off a fitted response model)."""
+    (lag_from_response reads it off a fitted response model's file)."""
     moving_rule: str = "barrier"
     """How a moving obstacle constrains u: "barrier" (as a static one, with its velocity) or "velocity_obstacle"
     (the robot's velocity relative to it stays out of its collision cone over ``horizon_s``: it steps out of a
@@ -86,10 +89,14 @@ def check_cfg(cfg: SafetyExpertCfg) -> None:
             raise ReasanError(f"safety expert: {name}={getattr(cfg, name)} must not be negative")
 
 
-def lag_from_response(response: dict) -> float:
-    """The loco's planar time constant, s: dt / rate averaged over v_x and v_y of a fitted response model."""
-    rates = response["rate"][:2]
-    return float(sum(response["dt_s"] / max(r, 1e-3) for r in rates) / len(rates))
+def lag_from_response(response_file: Path) -> float:
+    """The loco's planar time constant, s: dt / rate averaged over v_x and v_y of the fitted response model in
+    ``response_file`` (reasan.sim.kinematic.ResponseModel); SafetyExpertCfg's default where there is none."""
+    if not Path(response_file).is_file():
+        return SafetyExpertCfg.lag_s
+    response = ResponseModel.load(response_file)
+    rates = response.rate[:2]
+    return float(sum(response.dt_s / max(r, 1e-3) for r in rates) / len(rates))
 
 
 @dataclass

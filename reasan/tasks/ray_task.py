@@ -76,15 +76,11 @@ def make_body(cfg: RayTaskCfg, num_obstacle_slots: int) -> Body:
 def response_lag_s(cfg: RayTaskCfg, body: Body) -> torch.Tensor:
     """(N,) each robot's planar velocity time constant, s: the kinematic body's own randomised rates, else the
     loco's fitted response (the physics robot follows it)."""
-    import json
-
     from reasan.experts.safety import lag_from_response
 
     if isinstance(body, KinematicBody):
         return body.sim.time_constant_s()[:, :2].mean(dim=1)
-    path = response_path(cfg)
-    lag = lag_from_response(json.loads(path.read_text())) if path.is_file() else 0.7
-    return torch.full((cfg.num_envs,), lag)
+    return torch.full((cfg.num_envs,), lag_from_response(response_path(cfg)))
 
 
 class RaySensing:
