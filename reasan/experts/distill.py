@@ -19,9 +19,13 @@ from reasan.experts.teacher import EXPERT_GROUP
 from reasan.policies.agent import ACTOR_OBS_GROUPS, RayAgentCfg
 
 EXPERTS = {"safety": "reasan.experts.teacher:SafetyExpertModel",
+           "ray-cbf": "reasan.experts.teacher:RayCbfExpertModel",
            "guidance": "reasan.experts.nav_expert:GuidanceExpertModel"}
-"""Expert names (agent.expert_name) -> rsl-rl teacher classes."""
-EXPERT_CHECKS = {"safety": safety.check_cfg, "guidance": guidance.check_cfg}
+"""Expert names (agent.expert_name) -> rsl-rl teacher classes. "safety" is privileged (ground-truth obstacles);
+"ray-cbf" is the same filter over the student's own rays (same config, SafetyExpertCfg)."""
+EXPERT_GROUPS = {"safety": [EXPERT_GROUP], "ray-cbf": list(ACTOR_OBS_GROUPS), "guidance": [EXPERT_GROUP]}
+"""Expert names -> the observation groups their teacher reads."""
+EXPERT_CHECKS = {"safety": safety.check_cfg, "ray-cbf": safety.check_cfg, "guidance": guidance.check_cfg}
 """Expert names -> the check of their config (one-line errors)."""
 DISTILLATION, PPO = "distillation", "ppo"
 
@@ -58,7 +62,7 @@ class DistillAgentCfg(RayAgentCfg):
         student = dict(base["actor"], distribution_cfg=dict(base["actor"]["distribution_cfg"], init_std=self.student_std))
         return {
             "num_steps_per_env": self.num_steps_per_env, "save_interval": self.save_interval,
-            "obs_groups": {"student": list(ACTOR_OBS_GROUPS), "teacher": [EXPERT_GROUP]},
+            "obs_groups": {"student": list(ACTOR_OBS_GROUPS), "teacher": EXPERT_GROUPS[self.expert_name]},
             "student": student, "teacher": {"class_name": EXPERTS[self.expert_name], **vars(self.expert)},
             "algorithm": {"class_name": "rsl_rl.algorithms.Distillation", **vars(self.distillation)},
             "logger": "tensorboard", "check_for_nan": True,

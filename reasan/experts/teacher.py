@@ -7,6 +7,7 @@ the base velocity in the yaw frame, the robot's response time constant and the n
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import torch
@@ -43,18 +44,20 @@ def unpack(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor,
 
 
 class ExpertTeacher(nn.Module):
-    """Base of the rsl-rl teacher models (Distillation's ``teacher`` class): a parameter-free, stateless function of
-    the "expert" observation group. Built as rsl-rl builds models, ``(obs, obs_groups, obs_set, output_dim, **cfg)``
-    with cfg the fields of ``cfg_type``, checked by ``check``."""
+    """Base of the rsl-rl teacher models (Distillation's ``teacher`` class): a parameter-free function of the
+    observation groups ``groups`` (the privileged "expert" group unless a subclass reads others). Built as rsl-rl
+    builds models, ``(obs, obs_groups, obs_set, output_dim, **cfg)`` with cfg the fields of ``cfg_type``, checked by
+    ``check``."""
 
     is_recurrent = False
     name = "expert"
+    groups: tuple[str, ...] = (EXPERT_GROUP,)
 
     def __init__(self, obs, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int, **cfg):
         super().__init__()
-        if list(obs_groups[obs_set]) != [EXPERT_GROUP]:
-            raise ValueError(f"the {self.name} reads the observation group {EXPERT_GROUP!r} alone, got "
-                             f"{obs_groups[obs_set]} (set env.expert_obs=true)")
+        if tuple(obs_groups[obs_set]) != self.groups:
+            raise ValueError(f"the {self.name} reads the observation groups {list(self.groups)}, got "
+                             f"{obs_groups[obs_set]} (set env.expert_obs=true for the privileged group)")
         if output_dim != 3:
             raise ValueError(f"the {self.name} outputs 3 command components, not {output_dim}")
         self.cfg = self.cfg_type(**cfg)
@@ -80,6 +83,34 @@ class SafetyExpertModel(ExpertTeacher):
     def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
         command, vel_b, lag_s, cons = unpack(obs[EXPERT_GROUP])
         return safe_command(command, vel_b, cons, self.cfg, lag_s=lag_s)
+
+
+class RayCbfExpertModel(ExpertTeacher):
+    """The barrier filter over the rays (reasan.experts.ray_cbf) as teacher: it reads what the student reads (the
+    shield's proprio and ray groups, the range rates from their history), so every label is a function of the
+    student's own observations. Stateful: rsl-rl resets it where episodes end. Its sectors give the constraints
+    (num_constraints is ignored)."""
+
+    name = "ray CBF expert"
+    cfg_type = SafetyExpertCfg
+    check = staticmethod(check_cfg)
+    groups = ("proprio", "rays")
+
+    def __init__(self, obs, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int, **cfg):
+        super().__init__(obs, obs_groups, obs_set, output_dim, **cfg)
+        from reasan.experts.ray_cbf import RayCbfCfg, RayCbfShield
+
+        sectors = RayCbfCfg().sectors
+        expert = dataclasses.replace(self.cfg, num_constraints=sectors)
+        self.shield = RayCbfShield(obs["rays"].shape[0], RayCbfCfg(expert=expert, sectors=sectors),
+                                   device=obs["rays"].device)
+
+    def reset(self, dones=None, hidden_state=None) -> None:
+        if dones is not None:
+            self.shield.reset(dones.bool())
+
+    def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
+        return self.shield.act(obs["proprio"], obs["rays"])
 
 
 class PrivilegedShield(Policy):

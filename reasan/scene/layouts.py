@@ -113,6 +113,12 @@ class ObstacleLayout:
                                  for f in fields(ObstacleLayout)})
 
     @staticmethod
+    def cat_worlds(layouts: Sequence["ObstacleLayout"]) -> "ObstacleLayout":
+        """Concatenate layouts of the same slot count along the world axis (N adds up)."""
+        return ObstacleLayout(**{f.name: torch.cat([getattr(lay, f.name) for lay in layouts], dim=0)
+                                 for f in fields(ObstacleLayout)})
+
+    @staticmethod
     def from_numpy(kind, center_xy_m, half_extent_m, yaw_rad, height_m, dynamic) -> "ObstacleLayout":
         return ObstacleLayout(
             kind=torch.as_tensor(np.asarray(kind), dtype=torch.int8),
@@ -477,6 +483,21 @@ def maze_layout(
     spawn = torch.as_tensor(mz.cell_center_xy(s, cell_m, origin), dtype=torch.float32)
     goal = torch.as_tensor(mz.cell_center_xy(g, cell_m, origin), dtype=torch.float32)
     return layout, spawn, goal, [(h[i], v[i]) for i in range(num_worlds)]
+
+
+def maze_tiles(num_worlds: int, seed: int, rows: int = 5, cols: int = 5, cell_m: float = mz.DEFAULT_CELL_M,
+               wall_thickness_m: float = mz.DEFAULT_WALL_THICKNESS_M, wall_height_m: float = mz.DEFAULT_WALL_HEIGHT_M,
+               max_static: int | None = None) -> ObstacleLayout:
+    """Small perfect mazes (rows x cols cells, odd counts) centred on the origin, so a robot spawned there stands in
+    the middle cell: corridors and corners for a shield trained among SoftChase tiles' small composites."""
+    if rows % 2 == 0 or cols % 2 == 0:
+        raise ValueError(f"maze tiles need odd rows and cols (the origin at a cell centre), got {rows} x {cols}")
+    rng = np.random.default_rng(seed)
+    h, v = mz.perfect_mazes(num_worlds, rows, cols, rng)
+    origin = np.array([-0.5 * cols * cell_m, -0.5 * rows * cell_m])
+    idx, center, half = mz.maze_wall_boxes(h, v, cell_m, wall_thickness_m, origin)
+    m = idx.size
+    return _pack(num_worlds, idx, np.full(m, BOX), center, half, np.zeros(m), np.full(m, wall_height_m), max_static)
 
 
 def maze_origin_xy(rows: int = mz.DEFAULT_ROWS, cols: int = mz.DEFAULT_COLS,

@@ -23,7 +23,7 @@ from reasan.interface import NUM_RAYS
 from reasan.raycast.fan import LAYER_HEIGHTS_M, fan_angles_rad
 from reasan.raycast.fan_torch import cast_fan_single_origin
 from reasan.robots.go2 import go2
-from reasan.scene.layouts import DYNAMIC_HEIGHT_M, DYNAMIC_SHAPES, ObstacleLayout, softchase_static
+from reasan.scene.layouts import DYNAMIC_HEIGHT_M, DYNAMIC_SHAPES, ObstacleLayout, maze_tiles, softchase_static
 from reasan.scene.motion import MotionCfg, SoftChase
 from reasan.scene.layouts import take_rows
 from reasan.tasks import rewards as R
@@ -96,6 +96,9 @@ class ShieldSceneCfg:
     """Rays are cast against each world's this-many nearest obstacles (all within 6 m in practice)."""
     static_obstacles: bool = True
     """False: no static tile (open ground with only the moving obstacles)."""
+    maze_fraction: float = 0.0
+    """Share of the bank that is small mazes (reasan.scene.layouts.maze_tiles: long walls, corridors, corners)
+    instead of SoftChase tiles; 0 is the paper's scene."""
     dynamic_shape: int = -1
     """>= 0 gives every moving obstacle this DYNAMIC_SHAPES entry (0 = cylinder r 0.2, 1 = cylinder r 0.3, ...)."""
 
@@ -120,6 +123,15 @@ def shield_stage2_cfg() -> ShieldEnvCfg:
     return ShieldEnvCfg(stage=2)
 
 
+def static_bank(cfg: ShieldSceneCfg, seed: int) -> ObstacleLayout:
+    """The bank of static tiles: SoftChase tiles, the last maze_fraction of them small mazes."""
+    mazes = int(round(cfg.maze_fraction * cfg.bank_size))
+    tiles = softchase_static(cfg.bank_size - mazes, seed, max_static=cfg.max_static)
+    if not mazes:
+        return tiles
+    return ObstacleLayout.cat_worlds([tiles, maze_tiles(mazes, seed + 1, max_static=cfg.max_static)])
+
+
 def check_cfg(cfg: ShieldEnvCfg) -> None:
     if cfg.fidelity not in FIDELITIES:
         raise ReasanError(f"env.fidelity={cfg.fidelity!r}; valid: {', '.join(FIDELITIES)}")
@@ -127,6 +139,8 @@ def check_cfg(cfg: ShieldEnvCfg) -> None:
         raise ReasanError(f"env.variant={cfg.variant!r}; valid: {', '.join(VARIANTS)}")
     if cfg.stage not in (1, 2):
         raise ReasanError(f"env.stage={cfg.stage}; valid: 1, 2")
+    if not 0.0 <= cfg.scene.maze_fraction <= 1.0:
+        raise ReasanError(f"env.scene.maze_fraction={cfg.scene.maze_fraction} must be within [0, 1]")
     if cfg.variant == "stat" and cfg.stage != 1:
         raise ReasanError("the stat variant trains stage 1 only; use env.stage=1")
     check_loco_model(cfg, "the shield task's frozen loco")
@@ -138,7 +152,7 @@ class ShieldEnv(BatchedEnv, RaySensing):
     def __init__(self, cfg: ShieldEnvCfg):
         check_cfg(cfg)
         n = cfg.num_envs
-        bank = softchase_static(cfg.scene.bank_size, cfg.seed, max_static=cfg.scene.max_static)
+        bank = static_bank(cfg.scene, cfg.seed)
         num_static, num_dyn = bank.max_obstacles, cfg.curriculum.max_dynamic
         body = make_body(cfg, num_static + num_dyn)
         super().__init__(cfg, body.sim, go2.POLICY_DT_S, 3, cfg.seed)

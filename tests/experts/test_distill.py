@@ -79,3 +79,24 @@ def test_bad_expert_settings_are_one_line_errors(cli_error, tmp_path, override, 
     line = cli_error(train_main, ["shield-distill", *ENVS, "--set", override, "--run-dir", str(tmp_path / "r")])
     assert message in line
     assert not (tmp_path / "r").exists()  # refused before any work
+
+
+def test_ray_cbf_teacher_labels_from_the_students_own_observations(tmp_path):
+    from reasan.experts.ray_cbf import RayCbfShield
+
+    task = get_task("shield-distill")
+    env_cfg, agent = task.env_cfg(), task.agent_cfg()
+    env_cfg.num_envs, env_cfg.expert_obs, agent.expert_name = 8, False, "ray-cbf"
+    env = task.make_env(env_cfg)
+    trainer = Trainer(task, env_cfg, agent, env, tmp_path, device="cpu")
+    teacher, obs = trainer.alg.teacher, env.get_observations()
+    assert EXPERT_GROUP not in obs.keys()  # needs no privileged group
+    reference = RayCbfShield(8, teacher.shield.cfg)
+    for _ in range(5):  # stateful: the range-rate filter follows the episode
+        label = teacher(obs)
+        assert torch.allclose(label, reference.act(obs["proprio"], obs["rays"]))
+        obs, _, dones, _ = env.step(label)
+    dones = torch.zeros(8, dtype=torch.bool)
+    dones[0] = True
+    teacher.reset(dones)
+    assert torch.isnan(teacher.shield.previous_m[0]).all() and torch.isfinite(teacher.shield.previous_m[1:]).any()

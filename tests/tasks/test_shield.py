@@ -112,3 +112,23 @@ def test_distillation_scene_starts_at_every_level_and_keeps_them():
     env.episode_length_buf[:] = 10  # episodes that end after 0.2 s are not demoted in distillation
     env._update_levels(torch.arange(64))
     assert torch.equal(env.levels, levels)
+
+
+def test_maze_tiles_put_the_robot_in_a_corridor_among_long_walls():
+    from reasan.scene.layouts import maze_tiles
+    from reasan.tasks.shield import ShieldSceneCfg, static_bank
+
+    bank = static_bank(ShieldSceneCfg(bank_size=10, maze_fraction=0.3), seed=0)
+    assert bank.num_worlds == 10 and bank.max_obstacles == ShieldSceneCfg().max_static
+    mazes = maze_tiles(3, seed=1, max_static=bank.max_obstacles)
+    assert torch.equal(bank.kind[-3:], mazes.kind) and torch.equal(bank.center_xy_m[-3:], mazes.center_xy_m)
+    # the spawn (origin) is the middle cell's centre: 1.75 / 2 m from each wall's centre line
+    gap = bank.signed_distance(torch.zeros(10, 1, 2))[:, 0]
+    assert torch.allclose(gap[-3:], torch.full((3,), 0.875 - 0.075))
+    assert bool((mazes.half_extent_m.amax(dim=(1, 2)) >= 1.75).all())  # merged runs: walls, not pillars
+    bad = cfg()
+    bad.scene.maze_fraction = 1.5
+    with pytest.raises(ReasanError, match="maze_fraction"):
+        ShieldEnv(bad)
+    with pytest.raises(ValueError, match="odd rows"):
+        maze_tiles(1, seed=0, rows=4)
