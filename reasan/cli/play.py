@@ -219,7 +219,8 @@ def main(argv=None) -> None:
                                                     "(nav+shield+loco, the default), rea (shield with the goal "
                                                     "direction as command), cbf (the barrier filter over the rays, no "
                                                     "learning, instead of the shield), expert (the map expert on "
-                                                    "ground-truth guidance instead of the nav policy), expert-direct (the "
+                                                    "ground-truth guidance instead of the nav policy), expert-cbf (the map "
+                                                    "expert through the cbf filter), expert-direct (the "
                                                     "map expert straight to loco, no shield), pass-through "
                                                     "(goal direction to loco), end2end; shield benchmarks: rows rea, pass-through "
                                                     "(the default pair), cbf, expert (privileged)")

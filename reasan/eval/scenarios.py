@@ -57,7 +57,7 @@ from reasan.eval.metrics import episode_metrics, summarize_finite_seeds
 from reasan.progress import bar, sim_bar
 from reasan.eval.scene_batch import SceneBatch, goal_command, rotate_xy, scene_batch
 from reasan.eval.scene_rays import SceneRays
-from reasan.eval.systems import CBF, ScenarioCfg, System, check_cfg, check_systems
+from reasan.eval.systems import NON_LEARNED_SHIELD, ScenarioCfg, System, check_cfg, check_systems
 from reasan.experts.nav_expert import MapExpertNav
 from reasan.interface import NUM_RAYS
 from reasan.robots.go2 import go2
@@ -128,11 +128,11 @@ class ScenarioWorlds:
         if cfg.onnx:
             self.pipelines = [self._pipeline() for _ in range(n)]
         else:
-            if system.shield is not None or system.label == CBF:
+            if system.shield is not None or system.label in NON_LEARNED_SHIELD:
                 from reasan.tasks.shielded_body import ShieldedBody
 
                 shield = system.shield
-                if system.label == CBF:
+                if system.label in NON_LEARNED_SHIELD:
                     from reasan.experts.ray_cbf import RayCbfShield
 
                     shield = RayCbfShield.for_loco(n, system.loco)

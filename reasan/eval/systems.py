@@ -12,10 +12,14 @@ SCENARIOS = ("scasparse", "scadense", "maze", "dymaze", "hold", "multirobot", "m
 EPISODE_S = {"scasparse": 15.0, "scadense": 15.0, "maze": 30.0, "dymaze": 30.0, "hold": 15.0, "multirobot": 30.0,
              "mesh": 40.0}
 REASAN, REA, PASS_THROUGH, END2END, CBF = "REASAN", "REA", "pass-through", "End2End", "CBF, no learning"
-EXPERT, EXPERT_DIRECT = "expert (map)", "expert (map, no shield)"
+EXPERT, EXPERT_DIRECT, EXPERT_CBF = "expert (map)", "expert (map, no shield)", "expert (map) + CBF"
 MODULE_NAMES = {"reasan": REASAN, "rea": REA, "pass-through": PASS_THROUGH, "passthrough": PASS_THROUGH,
-                "end2end": END2END, "cbf": CBF, "expert": EXPERT, "expert-direct": EXPERT_DIRECT}
+                "end2end": END2END, "cbf": CBF, "expert": EXPERT, "expert-direct": EXPERT_DIRECT,
+                "expert-cbf": EXPERT_CBF}
 """--modules names (case-insensitive) -> system labels."""
+VALID_MODULES = "reasan, rea, cbf, expert, expert-cbf, expert-direct, pass-through, end2end"
+NON_LEARNED_SHIELD = (CBF, EXPERT_CBF)
+"""Rows whose shield is the ray CBF (reasan.experts.ray_cbf) instead of a model file."""
 RAY_SOURCES = ("gt", "estimator")
 STATIC_RAYS = ("auto", "bvh", "primitives")
 """How the rays meet static geometry: a BVH (reasan.raycast.bvh), the primitive kernels, or auto: the BVH for mesh
@@ -112,12 +116,11 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
     for name in modules:
         label = MODULE_NAMES.get(str(name).strip().lower())
         if label is None:
-            raise ReasanError(f"unknown module set {name!r}; valid --modules: reasan, rea, cbf, expert, "
-                              f"expert-direct, pass-through, end2end")
+            raise ReasanError(f"unknown module set {name!r}; valid --modules: {VALID_MODULES}")
         if label not in labels:
             labels.append(label)
     if not labels:
-        raise ReasanError("--modules is empty; valid: reasan, rea, cbf, expert, expert-direct, pass-through, end2end")
+        raise ReasanError(f"--modules is empty; valid: {VALID_MODULES}")
     loco_path = require("loco", loco or models_dir / "loco", "every system", "--loco")
     systems = []
     for label in labels:
@@ -127,7 +130,7 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
             raise ReasanError(f"End2End: {where} this version has no end-to-end task that trains or runs one "
                               f"(`reasan-train --help` lists the tasks); run reasan, rea or pass-through")
         est = None
-        if rays == "estimator" and label not in (PASS_THROUGH, EXPERT_DIRECT):  # these read no rays
+        if rays == "estimator" and label not in (PASS_THROUGH, EXPERT_DIRECT):  # these two read no rays
             est = require("estimator", estimator or models_dir / "estimator", f"--rays estimator ({label})",
                           "--estimator")
         if label == REASAN:
@@ -137,8 +140,8 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
         elif label in (REA, EXPERT):
             systems.append(System(label, "expert" if label == EXPERT else "goal", loco_path,
                                   require("shield", shield or models_dir / "shield", label, "--shield"), None, est))
-        elif label == EXPERT_DIRECT:  # the map expert straight to the loco: what the shield costs the expert
-            systems.append(System(label, "expert", loco_path))
+        elif label in (EXPERT_DIRECT, EXPERT_CBF):  # the map expert straight to the loco, or through the CBF
+            systems.append(System(label, "expert", loco_path, estimator=est if label == EXPERT_CBF else None))
         else:  # pass-through, CBF: no learned module above the loco
             systems.append(System(label, "goal", loco_path, estimator=est if label == CBF else None))
     return systems
@@ -152,7 +155,7 @@ def check_systems(cfg: ScenarioCfg, systems: list[System]) -> None:
     for s in systems:
         if s.top == "expert":
             check_servable(cfg.scenario, str(mesh_scene_path(cfg)), s.label)
-        if cfg.onnx and (s.top == "expert" or s.label == CBF):
+        if cfg.onnx and (s.top == "expert" or s.label in NON_LEARNED_SHIELD):
             raise ReasanError(f"the {s.label!r} row has no ONNX model: run it without --onnx")
 
 

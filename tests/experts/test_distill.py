@@ -99,4 +99,4 @@ def test_ray_cbf_teacher_labels_from_the_students_own_observations(tmp_path):
     dones = torch.zeros(8, dtype=torch.bool)
     dones[0] = True
     teacher.reset(dones)
-    assert torch.isnan(teacher.shield.previous_m[0]).all() and torch.isfinite(teacher.shield.previous_m[1:]).any()
+    assert torch.isnan(teacher.shield.previous_points_b[0]).all() and torch.isfinite(teacher.shield.previous_points_b[1:]).any()

@@ -22,15 +22,24 @@ def fan_with_wall_at(distance_m: float, heading_rad: float, width_rad: float = 0
     return (rays / RAY_CLIP_M)[None]
 
 
-def proprio(command, previous=(0.0, 0.0, 0.0)):
-    return torch.tensor([[0.0, 0.0, 0.0, 0.0, 0.0, -1.0, *command, *previous]])
+def corridor_fan(half_width_m: float, ahead_m: float = math.inf) -> torch.Tensor:
+    """(1, 180) normalised rays between two walls at +-half_width_m along x, with a wall across it ahead_m ahead."""
+    angles = fan_angles_rad()
+    side = half_width_m / angles.sin().abs().clamp(min=1e-6)
+    front = torch.where(angles.cos() > 1e-6, ahead_m / angles.cos().clamp(min=1e-6), torch.full_like(angles, math.inf))
+    return (torch.minimum(torch.minimum(side, front), torch.tensor(RAY_CLIP_M)) / RAY_CLIP_M)[None]
+
+
+def proprio(command, previous=(0.0, 0.0, 0.0), yaw_rate_rad_s: float = 0.0):
+    return torch.tensor([[0.0, 0.0, 0.25 * yaw_rate_rad_s, 0.0, 0.0, -1.0, *command, *previous]])
 
 
 def test_sector_hits_find_the_nearest_ray():
     rays = fan_with_wall_at(1.2, 0.0) * RAY_CLIP_M
-    nearest, heading = sector_hits(rays, 12)
+    nearest, heading, inside = sector_hits(rays, 12)
     k = int(nearest[0].argmin())
     assert nearest[0, k].item() == pytest.approx(1.2, abs=1e-4) and abs(heading[0, k].item()) < 0.02
+    assert bool(inside[0, k])
 
 
 def test_free_fan_passes_the_command():
@@ -60,7 +69,24 @@ def test_reset_forgets_the_history():
     cbf = RayCbfShield(2)
     cbf.act(torch.cat([proprio((0.0, 0.0, 0.0))] * 2), torch.cat([fan_with_wall_at(1.0, 0.0)] * 2))
     cbf.reset(torch.tensor([True, False]))
-    assert torch.isnan(cbf.previous_m[0]).all() and torch.isfinite(cbf.previous_m[1]).all()
+    assert torch.isnan(cbf.previous_points_b[0]).all() and torch.isfinite(cbf.previous_points_b[1]).any()
+
+
+def test_walls_stay_static_while_the_robot_walks_along_and_towards_them():
+    cfg = RayCbfCfg(velocity_smoothing=1.0)
+    cbf, out, ahead_m = RayCbfShield(1, cfg), torch.zeros(1, 3), 2.5
+    for _ in range(150):  # a 1.6 m corridor, then its end: the ranges change only by the robot's own walk
+        ahead_m -= 0.02 * float(cbf.velocity_b[0, 0])
+        out = cbf.act(proprio((0.6, 0.0, 0.0), tuple(out[0].tolist())), corridor_fan(0.8, ahead_m))
+        assert float(cbf.speed_along_m_s.abs().max()) < cbf.cfg.moving_above_m_s
+    assert out[0, 0].item() > 0.3  # it keeps walking the corridor, slower as its end nears
+
+
+def test_turning_beside_a_wall_does_not_make_it_move():
+    cbf = RayCbfShield(1, RayCbfCfg(velocity_smoothing=1.0))
+    for k in range(60):  # turning left at 1.5 rad/s: the wall's bearing sweeps clockwise through the sectors
+        cbf.act(proprio((0.0, 0.0, 1.5), (0.0, 0.0, 1.5), yaw_rate_rad_s=1.5), fan_with_wall_at(1.0, -1.5 * 0.02 * k))
+        assert float(cbf.speed_along_m_s.abs().max()) < cbf.cfg.moving_above_m_s
 
 
 def test_bad_settings_are_one_line_errors():
