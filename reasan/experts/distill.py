@@ -15,15 +15,15 @@ from reasan.errors import ReasanError
 from reasan.experts import guidance, safety
 from reasan.experts.guidance import GuidanceExpertCfg
 from reasan.experts.safety import SafetyExpertCfg
-from reasan.experts.teacher import EXPERT_GROUP
+from reasan.experts.teacher import CLEAN_RAYS_GROUP, EXPERT_GROUP
 from reasan.policies.agent import ACTOR_OBS_GROUPS, RayAgentCfg
 
 EXPERTS = {"safety": "reasan.experts.teacher:SafetyExpertModel",
            "ray-cbf": "reasan.experts.teacher:RayCbfExpertModel",
            "guidance": "reasan.experts.nav_expert:GuidanceExpertModel"}
 """Expert names (agent.expert_name) -> rsl-rl teacher classes. "safety" is privileged (ground-truth obstacles);
-"ray-cbf" is the same filter over the student's own rays (same config, SafetyExpertCfg)."""
-EXPERT_GROUPS = {"safety": [EXPERT_GROUP], "ray-cbf": list(ACTOR_OBS_GROUPS), "guidance": [EXPERT_GROUP]}
+"ray-cbf" is the same filter over the student's own rays, without their noise (same config, SafetyExpertCfg)."""
+EXPERT_GROUPS = {"safety": [EXPERT_GROUP], "ray-cbf": ["proprio", CLEAN_RAYS_GROUP], "guidance": [EXPERT_GROUP]}
 """Expert names -> the observation groups their teacher reads."""
 EXPERT_CHECKS = {"safety": safety.check_cfg, "ray-cbf": safety.check_cfg, "guidance": guidance.check_cfg}
 """Expert names -> the check of their config (one-line errors)."""

@@ -18,6 +18,8 @@ from reasan.experts.safety import Constraints, SafetyExpertCfg, check_cfg, safe_
 from reasan.interface import NUM_RAYS
 
 EXPERT_GROUP = "expert"
+CLEAN_RAYS_GROUP = "expert_rays"
+"""The shield's rays without their training noise (a teacher's view: the noise makes range rates meaningless)."""
 HEAD_DIM = 7
 """command (3), base velocity v_x, v_y, w_z in the yaw frame (3), response time constant s (1)."""
 PER_OBSTACLE = 7
@@ -86,15 +88,16 @@ class SafetyExpertModel(ExpertTeacher):
 
 
 class RayCbfExpertModel(ExpertTeacher):
-    """The barrier filter over the rays (reasan.experts.ray_cbf) as teacher: it reads what the student reads (the
-    shield's proprio and ray groups, the range rates from their history), so every label is a function of the
-    student's own observations. Stateful: rsl-rl resets it where episodes end. Its sectors give the constraints
-    (num_constraints is ignored)."""
+    """The barrier filter over the rays (reasan.experts.ray_cbf) as teacher: it reads what the student reads, the
+    shield's proprio group and its rays, but those without the training noise (``CLEAN_RAYS_GROUP``: range rates of
+    noisy rays would make every hit a fast mover), so every label is nearly a function of the student's own
+    observations. Stateful: rsl-rl resets it where episodes end. Its sectors give the constraints (num_constraints
+    is ignored)."""
 
     name = "ray CBF expert"
     cfg_type = SafetyExpertCfg
     check = staticmethod(check_cfg)
-    groups = ("proprio", "rays")
+    groups = ("proprio", CLEAN_RAYS_GROUP)
 
     def __init__(self, obs, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int, **cfg):
         super().__init__(obs, obs_groups, obs_set, output_dim, **cfg)
@@ -102,15 +105,15 @@ class RayCbfExpertModel(ExpertTeacher):
 
         sectors = RayCbfCfg().sectors
         expert = dataclasses.replace(self.cfg, num_constraints=sectors)
-        self.shield = RayCbfShield(obs["rays"].shape[0], RayCbfCfg(expert=expert, sectors=sectors),
-                                   device=obs["rays"].device)
+        rays = obs[CLEAN_RAYS_GROUP]
+        self.shield = RayCbfShield(rays.shape[0], RayCbfCfg(expert=expert, sectors=sectors), device=rays.device)
 
     def reset(self, dones=None, hidden_state=None) -> None:
         if dones is not None:
             self.shield.reset(dones.bool())
 
     def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
-        return self.shield.act(obs["proprio"], obs["rays"])
+        return self.shield.act(obs["proprio"], obs[CLEAN_RAYS_GROUP])
 
 
 class PrivilegedShield(Policy):

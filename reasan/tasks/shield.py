@@ -114,7 +114,8 @@ class ShieldEnvCfg(RayTaskCfg):
     scene: ShieldSceneCfg = field(default_factory=ShieldSceneCfg)
     motion: MotionCfg = field(default_factory=MotionCfg)
     expert_obs: bool = False
-    """Add the privileged observation group "expert" (reasan.experts.teacher) for a distillation teacher."""
+    """Add the privileged observation groups "expert" and "expert_rays" (reasan.experts.teacher) for a distillation
+    teacher."""
     expert_obstacles: int = 8
     """Nearest obstacles in the "expert" group."""
 
@@ -394,7 +395,10 @@ class ShieldEnv(BatchedEnv, RaySensing):
         critic_rays = (self.layer_dist_m / cfg.critic_ray_clip_m).reshape(n, -1)
         groups = {"proprio": self.proprio_obs(), "rays": self.ray_obs(), "priv": priv, "critic_rays": critic_rays}
         if cfg.expert_obs:
-            groups["expert"] = self.expert_observation()
+            from reasan.experts.teacher import CLEAN_RAYS_GROUP, EXPERT_GROUP
+
+            groups[EXPERT_GROUP] = self.expert_observation()
+            groups[CLEAN_RAYS_GROUP] = self.ray_obs(noise=False)
         return TensorDict(groups, batch_size=[n], device=self.device)
 
     def expert_observation(self) -> torch.Tensor:

@@ -18,6 +18,7 @@ from torch.utils.tensorboard import SummaryWriter
 from reasan import config
 from reasan.deploy.model_check import interface_record
 from reasan.experts.distill import DISTILLATION, PPO, is_distillation, load_into, to_checkpoint
+from reasan.experts.teacher import CLEAN_RAYS_GROUP, EXPERT_GROUP
 from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg
 from reasan.tasks.registry import TaskSpec
@@ -62,7 +63,7 @@ def checkpoint_infos(task: TaskSpec, env_cfg, agent_cfg: AgentCfg, env) -> dict:
     }
 
 
-PRIVILEGED_ONLY_GROUPS = ("expert",)
+PRIVILEGED_ONLY_GROUPS = (EXPERT_GROUP, CLEAN_RAYS_GROUP)
 """Observation groups that only a teacher reads: a checkpoint may have them or not."""
 
 

@@ -7,7 +7,7 @@ import torch
 
 from reasan.cli.export import main as export_main
 from reasan.cli.train import main as train_main
-from reasan.experts.teacher import EXPERT_GROUP, unpack
+from reasan.experts.teacher import CLEAN_RAYS_GROUP, EXPERT_GROUP, unpack
 from reasan.tasks.registry import get_task
 from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
 from reasan.train.runner import Trainer
@@ -81,20 +81,22 @@ def test_bad_expert_settings_are_one_line_errors(cli_error, tmp_path, override, 
     assert not (tmp_path / "r").exists()  # refused before any work
 
 
-def test_ray_cbf_teacher_labels_from_the_students_own_observations(tmp_path):
+def test_ray_cbf_teacher_labels_from_the_students_rays_without_their_noise(tmp_path):
     from reasan.experts.ray_cbf import RayCbfShield
 
     task = get_task("shield-distill")
     env_cfg, agent = task.env_cfg(), task.agent_cfg()
-    env_cfg.num_envs, env_cfg.expert_obs, agent.expert_name = 8, False, "ray-cbf"
+    env_cfg.num_envs, agent.expert_name = 8, "ray-cbf"
     env = task.make_env(env_cfg)
     trainer = Trainer(task, env_cfg, agent, env, tmp_path, device="cpu")
     teacher, obs = trainer.alg.teacher, env.get_observations()
-    assert EXPERT_GROUP not in obs.keys()  # needs no privileged group
+    # the student's rays carry the training noise, the teacher's are the same rays without it
+    assert (obs["rays"] - obs[CLEAN_RAYS_GROUP]).abs().max() > 0.01
+    assert torch.allclose(obs[CLEAN_RAYS_GROUP], env.ray_obs(noise=False))
     reference = RayCbfShield(8, teacher.shield.cfg)
     for _ in range(5):  # stateful: the range-rate filter follows the episode
         label = teacher(obs)
-        assert torch.allclose(label, reference.act(obs["proprio"], obs["rays"]))
+        assert torch.allclose(label, reference.act(obs["proprio"], obs[CLEAN_RAYS_GROUP]))
         obs, _, dones, _ = env.step(label)
     dones = torch.zeros(8, dtype=torch.bool)
     dones[0] = True
