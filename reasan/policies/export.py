@@ -23,8 +23,8 @@ from reasan.errors import ReasanError
 from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
 
 PARITY_TOLERANCE = 5e-5
-"""Max abs difference allowed between torch and ONNX Runtime over a rollout. The rollout feeds N(0, 1) inputs, far
-outside the rays' [0, 1], so outputs of a few m/s carry float32 rounding of a few 1e-5 over 50 LSTM steps."""
+"""Max abs difference allowed between torch and ONNX Runtime over a rollout: float32 rounding of outputs of a few
+m/s over 50 LSTM steps is a few 1e-5."""
 
 
 def export_onnx(actor, path: Path, metadata: dict) -> None:
@@ -46,7 +46,8 @@ def export_onnx(actor, path: Path, metadata: dict) -> None:
 
 def rollout_parity(actor, onnx_path: Path, steps: int = 50, batch: int = 4, seed: int = 0) -> float:
     """Max abs difference of actions and hidden states between the torch actor and ONNX Runtime
-    over ``steps`` recurrent steps on random observations (every non-state input of the wrapper)."""
+    over ``steps`` recurrent steps on random observations (every non-state input of the wrapper): N(0, 1), but rays
+    U(0, 1), their normalised range (far outside it, outputs and their rounding grow without meaning)."""
     session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     wrapper = actor.as_onnx().eval().cpu()
     dims = {name: int(x.shape[-1]) for name, x in zip(wrapper.input_names, wrapper.get_dummy_inputs())
@@ -58,7 +59,8 @@ def rollout_parity(actor, onnx_path: Path, steps: int = 50, batch: int = 4, seed
     worst = 0.0
     with torch.inference_mode():
         for _ in range(steps):
-            feeds = {name: rng.standard_normal((batch, dim)).astype(np.float32) for name, dim in dims.items()}
+            feeds = {name: (rng.random((batch, dim)) if "ray" in name else rng.standard_normal((batch, dim)))
+                     .astype(np.float32) for name, dim in dims.items()}
             a_t, h_t, c_t = wrapper(*(torch.from_numpy(v) for v in feeds.values()), h_t, c_t)
             a_o, h_o, c_o = session.run(None, {**feeds, "h_in": h_o, "c_in": c_o})
             worst = max(worst, *(float(np.abs(x.numpy() - y).max()) for x, y in ((a_t, a_o), (h_t, h_o), (c_t, c_o))))
