@@ -17,6 +17,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.wrappers.vector import RecordEpisodeStatistics
 
 import reasan.gym
+from reasan.experts.teacher import EXPERT_GROUP
+from reasan.train.runner import PRIVILEGED_ONLY_GROUPS
 from reasan.errors import ReasanError
 from reasan.robots.go2 import go2
 from reasan.tasks.registry import TASKS
@@ -55,9 +57,9 @@ def test_random_actions_through_autoresets(env_id):
     task = TASKS[reasan.gym.GYM_IDS[env_id]]
     sizes = dict(OBS_SIZES[task.family])
     single, batched = envs.single_observation_space, envs.observation_space
-    if getattr(task.env_cfg(), "expert_obs", False):  # a distillation task adds its teacher's privileged group
-        sizes["expert"] = int(single["expert"].shape[0])
-        assert sizes["expert"] > 0
+    if getattr(task.env_cfg(), "expert_obs", False):  # a distillation task adds its teachers' privileged groups
+        sizes.update({g: int(single[g].shape[0]) for g in PRIVILEGED_ONLY_GROUPS if g in single.spaces})
+        assert sizes.get(EXPERT_GROUP, 0) > 0
     assert isinstance(single, gymnasium.spaces.Dict) and list(single) == list(sizes)
     for group, size in sizes.items():
         assert single[group].shape == (size,) and single[group].dtype == np.float32
