@@ -7,8 +7,8 @@ previous output through the loco's first-order lag, its turn from the gyro) and 
 compared with the nearest of those points in the same sector, low-pass filtered. Only a hit that is a local minimum
 of the fan counts (else the sector's nearest ray is a surface running on into the next sector, such as a wall,
 whose range there changes as the robot walks along it); a sector whose hit moves faster than ``moving_above_m_s``
-gets the moving obstacles' margin. With ``velocities="none"`` every hit is static. It takes the shield's inputs and gives its output, so it stands in for
-the learned shield in the shield benchmark and the navigation scenarios.
+gets the moving obstacles' margin. With ``velocities="none"`` every hit is static. It takes the shield's inputs and
+gives its output, so it stands in for the learned shield in the shield benchmark and the navigation scenarios.
 """
 
 from __future__ import annotations
