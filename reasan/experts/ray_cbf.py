@@ -100,6 +100,9 @@ class RayCbfShield(Policy):
         self.speed_along_m_s = torch.zeros(batch, s, device=self.device)
         self.velocity_b = torch.zeros(batch, 2, device=self.device)
         """The robot's velocity estimate: previous outputs through the loco's lag."""
+        angles = fan_angles_rad().to(self.device)
+        self.ray_dirs_b = torch.stack([torch.cos(angles), torch.sin(angles)], dim=-1)
+        """(180, 2) unit vector of each ray in the yaw frame."""
 
     @staticmethod
     def for_loco(batch: int, loco_model, cfg: RayCbfCfg | None = None, device="cpu") -> "RayCbfShield":
@@ -138,8 +141,7 @@ class RayCbfShield(Policy):
             w = cfg.velocity_smoothing
             self.speed_along_m_s = torch.where(seen, w * fresh + (1.0 - w) * self.speed_along_m_s,
                                                torch.zeros_like(fresh))
-            angles = fan_angles_rad().to(rays_m.device)
-            points = rays_m[..., None] * torch.stack([torch.cos(angles), torch.sin(angles)], dim=-1)
+            points = rays_m[..., None] * self.ray_dirs_b
             self.previous_points_b = torch.where((rays_m < RAY_CLIP_M - 1e-3)[..., None], points,
                                                  torch.full_like(points, float("nan")))
         moving = self.speed_along_m_s.abs() > cfg.moving_above_m_s

@@ -443,9 +443,9 @@ def scatter(
 # Maze
 
 
-def _maze_scene(num_worlds: int, rng: np.random.Generator, rows: int, cols: int, cell_m: float,
-                wall_thickness_m: float, wall_height_m: float, min_path_cells: int, max_path_cells: int,
-                max_static: int | None):
+def _maze_walls(num_worlds: int, rng: np.random.Generator, rows: int, cols: int, cell_m: float,
+                wall_thickness_m: float, wall_height_m: float, max_static: int | None):
+    """One perfect maze per world centred on the origin, as wall boxes: (layout, h_walls, v_walls, origin)."""
     h, v = mz.perfect_mazes(num_worlds, rows, cols, rng)
     origin = np.array([-0.5 * cols * cell_m, -0.5 * rows * cell_m])
     idx, center, half = mz.maze_wall_boxes(h, v, cell_m, wall_thickness_m, origin)
@@ -454,6 +454,14 @@ def _maze_scene(num_worlds: int, rng: np.random.Generator, rows: int, cols: int,
                    max_static)
     if max_static is not None and np.bincount(idx, minlength=num_worlds).max(initial=0) > max_static:
         raise ValueError(f"a maze needs more than max_static={max_static} wall boxes")
+    return layout, h, v, origin
+
+
+def _maze_scene(num_worlds: int, rng: np.random.Generator, rows: int, cols: int, cell_m: float,
+                wall_thickness_m: float, wall_height_m: float, min_path_cells: int, max_path_cells: int,
+                max_static: int | None):
+    layout, h, v, origin = _maze_walls(num_worlds, rng, rows, cols, cell_m, wall_thickness_m, wall_height_m,
+                                       max_static)
     spawn_cell, goal_cell = mz.sample_spawn_goals(h, v, rng, min_path_cells, max_path_cells)
     return layout, h, v, origin, spawn_cell, goal_cell
 
@@ -492,12 +500,8 @@ def maze_tiles(num_worlds: int, seed: int, rows: int = 5, cols: int = 5, cell_m:
     the middle cell: corridors and corners for a shield trained among SoftChase tiles' small composites."""
     if rows % 2 == 0 or cols % 2 == 0:
         raise ValueError(f"maze tiles need odd rows and cols (the origin at a cell centre), got {rows} x {cols}")
-    rng = np.random.default_rng(seed)
-    h, v = mz.perfect_mazes(num_worlds, rows, cols, rng)
-    origin = np.array([-0.5 * cols * cell_m, -0.5 * rows * cell_m])
-    idx, center, half = mz.maze_wall_boxes(h, v, cell_m, wall_thickness_m, origin)
-    m = idx.size
-    return _pack(num_worlds, idx, np.full(m, BOX), center, half, np.zeros(m), np.full(m, wall_height_m), max_static)
+    return _maze_walls(num_worlds, np.random.default_rng(seed), rows, cols, cell_m, wall_thickness_m, wall_height_m,
+                       max_static)[0]
 
 
 def maze_origin_xy(rows: int = mz.DEFAULT_ROWS, cols: int = mz.DEFAULT_COLS,
