@@ -130,6 +130,8 @@ def load_into(alg, ckpt: dict) -> str:
         alg.teacher_loaded = True
         if with_optimizer:
             alg.optimizer.load_state_dict(ckpt["optimizer_state_dict"])
+            for group in alg.optimizer.param_groups:  # the saved state holds the old rate; the run's config rules
+                group["lr"] = alg.learning_rate
         return "" if own else "the student starts from the PPO checkpoint's actor"
     if own:
         alg.load(ckpt, dict(alg.get_default_load_cfg(), optimizer=with_optimizer), strict=True)

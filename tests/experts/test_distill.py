@@ -70,6 +70,15 @@ def test_distillation_resumes_a_ppo_checkpoint(distilled, tmp_path, capsys):
     assert load_checkpoint(latest_checkpoint(back))["infos"]["algorithm"] == "distillation"
 
 
+def test_resumed_distillation_takes_the_new_learning_rate(distilled, tmp_path):
+    run = tmp_path / "slower"
+    train_main(["shield-distill", "--resume", str(distilled), *ENVS, "--max-iterations", "1", "--run-dir", str(run),
+                "--set", "agent.distillation.learning_rate=2.5e-4"])
+    ckpt = load_checkpoint(latest_checkpoint(run))
+    assert ckpt["infos"]["agent_cfg"]["distillation"]["learning_rate"] == 2.5e-4
+    assert [g["lr"] for g in ckpt["optimizer_state_dict"]["param_groups"]] == [2.5e-4]
+
+
 @pytest.mark.parametrize("override,message", [
     ("agent.expert_name=oracle", "unknown expert 'oracle'"),
     ("agent.expert.static_margin_m=0", "static_margin_m=0.0 must be positive"),
