@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variant", choices=list(ESTIMATORS), default=None,
                    help="network (Table II ablations; agg = main network with plain Huber loss); default main")
     p.add_argument("--epochs", type=int, default=None, help="total epochs (default 100)")
-    p.add_argument("--minutes", type=float, default=None, help="wall-clock budget; no epoch starts that would overrun it")
+    p.add_argument("--minutes", type=float, default=None, help="wall-clock budget; training stops at it, inside an epoch if need be, with last.pt saved for --resume")
     p.add_argument("--resume", type=Path, default=None, help="run folder (or its last.pt) to continue")
     p.add_argument("--run-dir", type=Path, default=None, help="default: the resumed run, else runs/estimator-<variant>-<time>")
     p.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
@@ -88,7 +88,9 @@ def train_main(argv: list[str]) -> dict:
           f"{trainer.device}; checkpoints in {run_dir}")
     records = trainer.train(max_minutes=args.minutes)
     summary = None
-    if args.export is not None:
+    if args.export is not None and not (run_dir / BEST).is_file():
+        print(f"no epoch has finished in {run_dir} yet, so there is no best.pt to export; continue with --resume {run_dir}")
+    elif args.export is not None:
         summary = export_estimator(run_dir / BEST, args.export)
         print(f"exported {run_dir / BEST} to {args.export} (parity {summary['parity_max_abs_error']:.1e})")
     return {"run_dir": run_dir, "records": records, "export": summary}

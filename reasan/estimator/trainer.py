@@ -1,9 +1,11 @@
 """Supervised training of the estimator: AdamW, cosine learning-rate decay over the epochs, grad-norm
 clipping, one progress line per epoch, TensorBoard scalars and resumable checkpoints.
 
-A run folder holds ``last.pt`` (rewritten atomically after every epoch: model, optimizer, scheduler,
-epoch, best validation loss, config), ``best.pt`` (the same, for the epoch with the lowest validation
-loss) and the TensorBoard event files. Validation always uses the conservative loss, whatever loss the
+A run folder holds ``last.pt`` (rewritten atomically after every epoch and every ``checkpoint_every_min``
+inside one: model, optimizer, scheduler, epoch, batches done in the current epoch, random state, best
+validation loss, config), ``best.pt`` (the same, for the epoch with the lowest validation loss) and the
+TensorBoard event files. An epoch over 5e5 frames takes over an hour on a small CPU, so a run stopped
+inside one resumes at its next batch, with the same sample order. Validation always uses the conservative loss, whatever loss the
 variant trains with, so that variants compare; it also reports the mean absolute ray error in metres.
 """
 
@@ -51,6 +53,8 @@ class EstimatorTrainCfg:
     """DataLoader worker processes."""
     device: str | None = None
     """Torch device; None = cuda if available, else cpu."""
+    checkpoint_every_min: float = 10.0
+    """Minutes between saves of last.pt inside an epoch."""
     bn_recalibration_batches: int = 8
     """Training batches over which BatchNorm statistics are recomputed after each epoch (0 = keep the running
     averages); see recalibrate_batchnorm."""
@@ -149,8 +153,10 @@ class EstimatorTrainer:
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, functools.partial(_cosine, epochs=cfg.epochs))
         self.epoch = 0
         """Completed epochs."""
-        self.best_val_loss = math.inf
+        self.best_val_loss = self.val_loss = math.inf
         self.train_seconds = 0.0
+        self.epoch_batches, self.epoch_loss_sum, self.epoch_samples = 0, 0.0, 0
+        """Progress inside epoch ``self.epoch``: batches done, their summed loss and sample count."""
         if resume is not None:
             self._resume(resume)
 
@@ -160,36 +166,57 @@ class EstimatorTrainer:
         self.optimizer.load_state_dict(ckpt["optimizer"])
         self.scheduler.load_state_dict(ckpt["scheduler"])
         self.epoch, self.best_val_loss = int(ckpt["epoch"]), float(ckpt["best_val_loss"])
+        self.val_loss = float(ckpt["val_loss"])
+        self.epoch_batches = int(ckpt.get("epoch_batches", 0))
+        self.epoch_loss_sum, self.epoch_samples = float(ckpt.get("epoch_loss_sum", 0.0)), int(ckpt.get("epoch_samples", 0))
+        if "rng_state" in ckpt:
+            torch.set_rng_state(ckpt["rng_state"])
         # the saved learning rate is the old schedule's; with more epochs the first resumed epoch would run at it
         # (0 after a finished cosine), so set this epoch's rate on the stretched schedule now
         for group, base_lr in zip(self.optimizer.param_groups, self.scheduler.base_lrs):
             group["lr"] = base_lr * _cosine(self.epoch, self.cfg.epochs)
         self.train_seconds = float(ckpt["train_seconds"])
-        print(f"resumed from {ckpt['path']} at epoch {self.epoch}")
+        inside = f", batch {self.epoch_batches}" if self.epoch_batches else ""
+        print(f"resumed from {ckpt['path']} at epoch {self.epoch}{inside}")
 
-    def _loader(self, data: Dataset, shuffle: bool, epoch: int) -> DataLoader:
-        generator = torch.Generator().manual_seed(self.cfg.seed + epoch) if shuffle else None
-        return DataLoader(data, batch_size=self.cfg.batch_frames, shuffle=shuffle, generator=generator,
-                          num_workers=self.cfg.num_workers, pin_memory=self.device.startswith("cuda"))
+    def _loader(self, data: Dataset, shuffle: bool, epoch: int, skip_batches: int = 0) -> DataLoader:
+        """Batches of ``data``; shuffled in an order seeded by ``epoch`` (so a resumed epoch replays it), the
+        first ``skip_batches`` left out."""
+        order = (torch.randperm(len(data), generator=torch.Generator().manual_seed(self.cfg.seed + epoch)) if shuffle
+                 else torch.arange(len(data)))
+        # a generator of its own: without one, each iterator draws its worker seed from the global generator,
+        # whose state (dropout's) a resumed epoch restores
+        return DataLoader(data, batch_size=self.cfg.batch_frames, sampler=order[skip_batches * self.cfg.batch_frames:].tolist(),
+                          num_workers=self.cfg.num_workers, pin_memory=self.device.startswith("cuda"),
+                          generator=torch.Generator().manual_seed(self.cfg.seed + epoch))
 
-    def _save(self, name: str, val_loss: float) -> None:
+    def _save(self, name: str) -> None:
         save_atomic({
-            "format": CHECKPOINT_FORMAT, "variant": self.cfg.variant, "epoch": self.epoch, "val_loss": val_loss,
+            "format": CHECKPOINT_FORMAT, "variant": self.cfg.variant, "epoch": self.epoch, "val_loss": self.val_loss,
             "best_val_loss": self.best_val_loss, "train_seconds": self.train_seconds, "cfg": config.to_dict(self.cfg),
             "model": self.model.state_dict(), "optimizer": self.optimizer.state_dict(),
-            "scheduler": self.scheduler.state_dict(),
+            "scheduler": self.scheduler.state_dict(), "epoch_batches": self.epoch_batches,
+            "epoch_loss_sum": self.epoch_loss_sum, "epoch_samples": self.epoch_samples, "rng_state": torch.get_rng_state(),
         }, self.run_dir / name)
 
-    def train_epoch(self, epoch: int, progress_every_s: float | None = None) -> float:
-        """One pass over the training data; the mean training loss (the variant's loss). With
-        progress_every_s, a progress bar on a terminal (reasan.progress), else a line (batch, running loss, epoch ETA)
-        at most that often."""
+    def _save_inside_epoch(self, total: torch.Tensor, count: int, seconds: float) -> None:
+        self.epoch_loss_sum, self.epoch_samples = float(total), count
+        self.train_seconds += seconds
+        self._save(LAST)
+
+    def train_epoch(self, epoch: int, progress_every_s: float | None = None, deadline: float | None = None) -> float | None:
+        """The rest of one pass over the training data (from batch ``self.epoch_batches``); the epoch's mean
+        training loss (the variant's loss), or None if the ``deadline`` (a time.time()) came first, after
+        at least one batch: then last.pt holds the place in the epoch. With progress_every_s, a progress bar on a
+        terminal (reasan.progress), else a line (batch, running loss, epoch ETA) at most that often."""
         self.model.train()
-        total, count = torch.zeros((), device=self.device), 0
-        loader = self._loader(self.train_data, True, epoch)
-        started = last_print = time.time()
-        batches = bar(len(loader), f"epoch {epoch + 1}", unit="batch", disable=progress_every_s is None)
-        for batch, (grid, imu, rays) in enumerate(loader, start=1):
+        total, count = torch.tensor(self.epoch_loss_sum, device=self.device), self.epoch_samples
+        loader = self._loader(self.train_data, True, epoch, skip_batches=self.epoch_batches)
+        num_batches = self.epoch_batches + len(loader)
+        started = last_print = last_save = time.time()
+        batches = bar(num_batches, f"epoch {epoch + 1}", unit="batch", disable=progress_every_s is None,
+                      initial=self.epoch_batches)
+        for done, (grid, imu, rays) in enumerate(loader, start=1):
             grid, imu, rays = (x.to(self.device, non_blocking=True) for x in (grid, imu, rays))
             loss = self.loss_fn(self.model(grid, imu), rays)
             self.optimizer.zero_grad(set_to_none=True)
@@ -198,17 +225,27 @@ class EstimatorTrainer:
             self.optimizer.step()
             total += loss.detach() * len(rays)
             count += len(rays)
+            self.epoch_batches += 1
             batches.update()
-            if not batches.disable and batch % 20 == 0:  # float() waits for the device: not every batch
+            if not batches.disable and done % 20 == 0:  # float() waits for the device: not every batch
                 batches.set_postfix_str(f"loss {float(total) / count:.4f}", refresh=False)
             now = time.time()
             if batches.disable and progress_every_s is not None and now - last_print >= progress_every_s:
                 last_print = now
-                eta_s = (now - started) / batch * (len(loader) - batch)
-                print(f"  epoch {epoch + 1} batch {batch}/{len(loader)} | loss {float(total) / count:.4f} | "
+                eta_s = (now - started) / done * (len(loader) - done)
+                print(f"  epoch {epoch + 1} batch {self.epoch_batches}/{num_batches} | loss {float(total) / count:.4f} | "
                       f"epoch ETA {datetime.timedelta(seconds=int(eta_s))}", flush=True)
+            if deadline is not None and now >= deadline and done < len(loader):
+                batches.close()
+                self._save_inside_epoch(total, count, now - last_save)
+                return None
+            if now - last_save >= self.cfg.checkpoint_every_min * 60.0:
+                self._save_inside_epoch(total, count, now - last_save)
+                last_save = now
         batches.close()
+        self.train_seconds += time.time() - last_save
         self.scheduler.step()
+        self.epoch_batches, self.epoch_loss_sum, self.epoch_samples = 0, 0.0, 0
         return float(total) / max(count, 1)
 
     def recalibrate(self, epoch: int) -> int:
@@ -232,33 +269,40 @@ class EstimatorTrainer:
         return float(loss) / count, float(abs_err) / count * GRID_RANGE_M
 
     def train(self, max_minutes: float | None = None, verbose: bool = True) -> list[dict]:
-        """Train from the current epoch to ``cfg.epochs``; with ``max_minutes``, no epoch is started that
-        would (at the mean epoch time so far) end past the budget, but at least one runs. Returns one
-        record per epoch trained: epoch (1-based), train_loss, val_loss, val_mae_m, lr, seconds."""
+        """Train from the current place to ``cfg.epochs``; with ``max_minutes``, stop at the budget, inside an
+        epoch if need be (after at least one batch; last.pt then holds the place for a resume). Returns one
+        record per epoch finished: epoch (1-based), train_loss, val_loss, val_mae_m, lr, seconds (this call's
+        share of the epoch)."""
         epochs, records = self.cfg.epochs, []
         writer = SummaryWriter(log_dir=str(self.run_dir), flush_secs=10)
         started = time.time()
+        deadline = None if max_minutes is None else started + max_minutes * 60.0
         try:
             for epoch in range(self.epoch, epochs):
-                elapsed = time.time() - started
-                mean_s = elapsed / len(records) if records else 0.0
-                if max_minutes is not None and records and elapsed + mean_s > max_minutes * 60.0:
+                if deadline is not None and records and time.time() >= deadline:
                     if verbose:
                         print(f"time budget of {max_minutes:g} min reached after epoch {self.epoch}")
                     break
                 t0 = time.time()
                 lr = self.optimizer.param_groups[0]["lr"]
-                train_loss = self.train_epoch(epoch, progress_every_s=30.0 if verbose else None)
+                train_loss = self.train_epoch(epoch, progress_every_s=30.0 if verbose else None, deadline=deadline)
+                if train_loss is None:
+                    if verbose:
+                        print(f"time budget of {max_minutes:g} min reached in epoch {epoch + 1} at batch "
+                              f"{self.epoch_batches}; {self.run_dir / LAST} holds the place (continue with --resume)")
+                    break
                 if not math.isfinite(train_loss):
                     raise ReasanError(f"training diverged at epoch {epoch + 1} (loss {train_loss}); lower the learning rate")
+                t_val = time.time()
                 self.recalibrate(epoch)
                 val_loss, mae_m = self.evaluate()
                 seconds = time.time() - t0
-                self.epoch, self.train_seconds = epoch + 1, self.train_seconds + seconds
+                self.epoch, self.val_loss = epoch + 1, val_loss
+                self.train_seconds += time.time() - t_val
                 if val_loss < self.best_val_loss:
                     self.best_val_loss = val_loss
-                    self._save(BEST, val_loss)
-                self._save(LAST, val_loss)
+                    self._save(BEST)
+                self._save(LAST)
                 for tag, value in (("Loss/train", train_loss), ("Loss/val", val_loss), ("Val/mae_m", mae_m), ("Train/lr", lr)):
                     writer.add_scalar(tag, value, self.epoch)
                 records.append({"epoch": self.epoch, "train_loss": train_loss, "val_loss": val_loss, "val_mae_m": mae_m,

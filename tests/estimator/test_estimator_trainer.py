@@ -74,10 +74,29 @@ def test_resume_with_another_variant_is_a_one_line_error(data, tmp_path):
         EstimatorTrainer(cfg, [], [], tmp_path / "new", resume=tmp_path / "foreign.pt")
 
 
-def test_time_budget_stops_after_one_epoch(data, tmp_path):
-    cfg = EstimatorTrainCfg(variant="gru", epochs=5, batch_frames=64, device="cpu")
-    trainer = EstimatorTrainer(cfg, ShardDataset(data / "val"), ShardDataset(data / "val"), tmp_path / "run")
-    assert len(trainer.train(max_minutes=1e-6, verbose=False)) == 1 and trainer.epoch == 1
+def test_a_run_stopped_inside_an_epoch_resumes_at_its_next_batch(data, tmp_path, capsys):
+    """The budget stops the run after one batch; the resumed run ends with the weights of one never stopped."""
+    cfg = EstimatorTrainCfg(variant="gru", epochs=1, batch_frames=16, lr=1e-3, device="cpu")
+    train, val = ShardDataset(data / "train"), ShardDataset(data / "val")
+    stopped = EstimatorTrainer(cfg, train, val, tmp_path / "stopped")
+    assert stopped.train(max_minutes=1e-6) == [] and stopped.epoch == 0 and stopped.epoch_batches == 1
+    assert "reached in epoch 1 at batch 1" in capsys.readouterr().out
+    resumed = EstimatorTrainer(cfg, train, val, tmp_path / "stopped", resume=tmp_path / "stopped")
+    assert "at epoch 0, batch 1" in capsys.readouterr().out
+    (record,) = resumed.train(verbose=False)
+    whole = EstimatorTrainer(cfg, train, val, tmp_path / "whole")
+    (reference,) = whole.train(verbose=False)
+    assert record["train_loss"] == pytest.approx(reference["train_loss"], rel=1e-6)
+    for name, weight in whole.model.state_dict().items():
+        assert torch.equal(resumed.model.state_dict()[name], weight), name
+
+
+def test_export_without_a_finished_epoch_says_so(data, tmp_path, capsys):
+    run = tmp_path / "run"
+    result = train_main(args(data, run, "--variant", "gru", "--epochs", "1", "--minutes", "1e-7",
+                             "--export", str(tmp_path / "export")))
+    assert result["records"] == [] and result["export"] is None and not (tmp_path / "export").exists()
+    assert "no epoch has finished" in capsys.readouterr().out
 
 
 def test_agg_trains_the_main_network_with_huber_and_validates_conservatively(data, tmp_path):
