@@ -18,7 +18,8 @@ from reasan.cli.outputs import check_positive
 from reasan.deploy.model_folder import check_replaceable
 from reasan.devices import torch_device
 from reasan.progress import set_quiet
-from reasan.estimator.trainer import BEST, LAST, EstimatorTrainCfg, EstimatorTrainer, load_estimator_checkpoint
+from reasan.estimator.trainer import (BEST, LAST, EstimatorTrainCfg, EstimatorTrainer, load_estimator_checkpoint,
+                                      load_initial_weights, load_weights)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,6 +31,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=None, help="total epochs (default 100)")
     p.add_argument("--minutes", type=float, default=None, help="wall-clock budget; training stops at it, inside an epoch if need be, with last.pt saved for --resume")
     p.add_argument("--resume", type=Path, default=None, help="run folder (or its last.pt) to continue")
+    p.add_argument("--init", type=Path, default=None,
+                   help="start a new run from these weights: an exported estimator folder or a run's checkpoint "
+                        "(fresh optimizer and schedule; the variant defaults to theirs)")
     p.add_argument("--run-dir", type=Path, default=None, help="default: the resumed run, else runs/estimator-<variant>-<time>")
     p.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
     p.add_argument("--batch-frames", type=int, default=None, help="samples per optimizer step (default 256)")
@@ -44,8 +48,12 @@ def build_parser() -> argparse.ArgumentParser:
 def resolve_cfg(args) -> EstimatorTrainCfg:
     """Defaults, or the resumed run's config, with the command line's options on top."""
     cfg = EstimatorTrainCfg()
+    if args.resume is not None and args.init is not None:
+        raise ReasanError("--resume continues a run and --init starts one from other weights; pass one of them")
     if args.resume is not None:
         cfg = config.from_dict(EstimatorTrainCfg, load_estimator_checkpoint(args.resume)["cfg"])
+    if args.init is not None:
+        cfg.variant = load_initial_weights(args.init)["variant"]
     for field, value in (("variant", args.variant), ("epochs", args.epochs), ("device", args.device),
                          ("batch_frames", args.batch_frames), ("lr", args.lr), ("num_workers", args.num_workers),
                          ("seed", args.seed)):
@@ -84,6 +92,9 @@ def train_main(argv: list[str]) -> dict:
         check_replaceable(args.export, "estimator", "estimator", force=False, source=run_dir, flag="--export")
     train_data, val_data = ShardDataset(args.data / "train"), ShardDataset(args.data / "val")
     trainer = EstimatorTrainer(cfg, train_data, val_data, run_dir, resume=args.resume)
+    if args.init is not None:
+        load_weights(trainer.model, load_initial_weights(args.init), cfg.variant)
+        print(f"starting from the weights of {args.init}")
     print(f"training estimator {cfg.variant!r} on {len(train_data)} frames ({len(val_data)} validation) on "
           f"{trainer.device}; checkpoints in {run_dir}")
     records = trainer.train(max_minutes=args.minutes)

@@ -90,6 +90,19 @@ def load_estimator_checkpoint(path: Path) -> dict:
     return ckpt
 
 
+def load_initial_weights(path: Path) -> dict:
+    """{"variant", "model", "path"} from an exported estimator (its folder or estimator.pt) or a training
+    checkpoint (a run folder, last.pt or best.pt): the weights a new run starts from."""
+    path = Path(path)
+    exported = path / "estimator.pt" if path.is_dir() else path
+    if exported.is_file() and exported.name == "estimator.pt":
+        ckpt = torch.load(exported, map_location="cpu", weights_only=True)
+        if not isinstance(ckpt, dict) or not {"variant", "model"} <= ckpt.keys():
+            raise ReasanError(f"{str(exported)!r} is not an exported estimator (written by reasan-train estimator --export)")
+        return {"variant": ckpt["variant"], "model": ckpt["model"], "path": str(exported)}
+    return load_estimator_checkpoint(path)
+
+
 def load_weights(model: nn.Module, ckpt: dict, variant: str) -> None:
     """Load ``ckpt``'s weights into ``model`` (of ``variant``); one-line error if variant or shapes differ."""
     if ckpt["variant"] != variant:

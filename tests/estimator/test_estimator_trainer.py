@@ -10,7 +10,8 @@ from reasan.cli.estimator import train_main
 from reasan.estimator.dataset import ShardDataset, ShardWriter
 from reasan.estimator.loss import huber_loss
 from reasan.estimator.model import build_estimator
-from reasan.estimator.trainer import EstimatorTrainCfg, EstimatorTrainer, recalibrate_batchnorm
+from reasan.estimator.trainer import (EstimatorTrainCfg, EstimatorTrainer, load_estimator_checkpoint, load_initial_weights,
+                                      load_weights, recalibrate_batchnorm)
 from reasan.train.checkpoint import save_atomic
 
 
@@ -54,6 +55,18 @@ def test_train_resume_and_export(data, tmp_path, capsys):
     assert second["records"][0]["lr"] == pytest.approx(1e-3 * 0.25)
     assert second["export"]["variant"] == "gru" and (tmp_path / "export" / "estimator.onnx").is_file()
     assert second["export"]["epochs"] >= 1
+
+    # a new run from the exported weights: their variant and values, a fresh schedule
+    exported = torch.load(tmp_path / "export" / "estimator.pt", weights_only=True)
+    fresh = EstimatorTrainer(EstimatorTrainCfg(variant="gru", device="cpu"), [], [], tmp_path / "unused")
+    load_weights(fresh.model, load_initial_weights(tmp_path / "export"), "gru")
+    assert all(torch.equal(fresh.model.state_dict()[k], v) for k, v in exported["model"].items())
+    third = train_main(args(data, tmp_path / "init", "--init", str(tmp_path / "export"), "--epochs", "1"))
+    assert "starting from the weights of" in capsys.readouterr().out
+    assert third["records"][0]["lr"] == pytest.approx(1e-3)
+    assert load_estimator_checkpoint(tmp_path / "init")["variant"] == "gru"
+    with pytest.raises(ReasanError, match="pass one of them"):
+        train_main(args(data, tmp_path / "init", "--init", str(tmp_path / "export"), "--resume", str(run)))
 
 
 def test_resume_with_another_variant_is_a_one_line_error(data, tmp_path):
