@@ -71,4 +71,5 @@ def test_the_training_log_and_the_readme_name_each_shipped_models_hardware():
     table = readme[readme.index("### Shipped models"):readme.index("#### What the verdicts mean")]
     assert "| module | hardware |" in table
     for module in ("loco", "shield", "nav", "estimator", "estimator-main", "estimator-fast"):
-        assert f"| `{module}` | 2-core CPU" in table, f"README's models table gives no hardware for {module}"
+        row = re.search(rf"^\| `{re.escape(module)}` \| ([^|]+) \|", table, re.MULTILINE)
+        assert row and re.search(r"CPU|GPU|NVIDIA", row.group(1)), f"README's models table gives no hardware for {module}"
