@@ -45,15 +45,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def resolve_cfg(args) -> EstimatorTrainCfg:
-    """Defaults, or the resumed run's config, with the command line's options on top."""
+def resolve_cfg(args, init: dict | None = None) -> EstimatorTrainCfg:
+    """Defaults, or the resumed run's config, with the command line's options on top; ``init``: the --init
+    weights (load_initial_weights), whose variant is the default."""
     cfg = EstimatorTrainCfg()
     if args.resume is not None and args.init is not None:
         raise ReasanError("--resume continues a run and --init starts one from other weights; pass one of them")
     if args.resume is not None:
         cfg = config.from_dict(EstimatorTrainCfg, load_estimator_checkpoint(args.resume)["cfg"])
-    if args.init is not None:
-        cfg.variant = load_initial_weights(args.init)["variant"]
+    if init is not None:
+        cfg.variant = init["variant"]
     for field, value in (("variant", args.variant), ("epochs", args.epochs), ("device", args.device),
                          ("batch_frames", args.batch_frames), ("lr", args.lr), ("num_workers", args.num_workers),
                          ("seed", args.seed)):
@@ -75,7 +76,8 @@ def train_main(argv: list[str]) -> dict:
     Returns {"run_dir", "records" (per epoch trained), "export" (summary or None)}."""
     args = build_parser().parse_args(argv)
     set_quiet(args.quiet)
-    cfg = resolve_cfg(args)
+    init = None if args.init is None else load_initial_weights(args.init)
+    cfg = resolve_cfg(args, init)
     for split in ("train", "val"):
         if not (args.data / split).is_dir():
             raise ReasanError(f"--data {str(args.data)!r} has no {split}/ folder; collect it with reasan-train estimator --collect")
@@ -92,8 +94,8 @@ def train_main(argv: list[str]) -> dict:
         check_replaceable(args.export, "estimator", "estimator", force=False, source=run_dir, flag="--export")
     train_data, val_data = ShardDataset(args.data / "train"), ShardDataset(args.data / "val")
     trainer = EstimatorTrainer(cfg, train_data, val_data, run_dir, resume=args.resume)
-    if args.init is not None:
-        load_weights(trainer.model, load_initial_weights(args.init), cfg.variant)
+    if init is not None:
+        load_weights(trainer.model, init, cfg.variant)
         print(f"starting from the weights of {args.init}")
     print(f"training estimator {cfg.variant!r} on {len(train_data)} frames ({len(val_data)} validation) on "
           f"{trainer.device}; checkpoints in {run_dir}")
