@@ -27,6 +27,12 @@ LOCO_COMMAND_SCALE = (2.0, 2.0, 0.25)
 """Scales of (v_x, v_y, w_z) in the loco observation; upper modules feed commands through them."""
 LOCO_COMMAND_LIMITS = (2.5, 1.5, 3.0)
 """|v_x| m/s, |v_y| m/s, |w_z| rad/s accepted from an upper module (the release's clamp)."""
+LOCO_MIN_LIN_VEL_X_M_S = -1.0
+"""The loco is trained to back up at most this fast (reasan.tasks.loco_cfg.CommandCfg): faster backward
+commands are clamped to it in front of the loco, since past about -1.7 m/s its front thighs strike the ground."""
+LOCO_COMMAND_LOW = (LOCO_MIN_LIN_VEL_X_M_S, -LOCO_COMMAND_LIMITS[1], -LOCO_COMMAND_LIMITS[2])
+LOCO_COMMAND_HIGH = LOCO_COMMAND_LIMITS
+"""The box (v_x, v_y, w_z) a command is clamped into in front of the loco."""
 
 # -- rays ---------------------------------------------------------------------------------------------
 NUM_RAYS = 180

@@ -28,7 +28,8 @@ from reasan.deploy.estimator import ESTIMATOR_FILE, OnnxEstimator, estimator_onn
 from reasan.deploy.model_check import check_family, check_ray_count
 from reasan.deploy.policy import OnnxPolicy, all_finite
 from reasan.errors import ReasanError
-from reasan.interface import GRID_SHAPE, LOCO_COMMAND_LIMITS, NAV_PROPRIO_LAYOUT, NUM_RAYS, SHIELD_PROPRIO_LAYOUT
+from reasan.interface import (GRID_SHAPE, LOCO_COMMAND_HIGH, LOCO_COMMAND_LOW, NAV_PROPRIO_LAYOUT, NUM_RAYS,
+                              SHIELD_PROPRIO_LAYOUT)
 
 MODULES = ("estimator", "nav", "shield", "loco")
 """Top to bottom; data flows estimator -> nav -> shield -> loco."""
@@ -97,7 +98,7 @@ class PipelineOutput:
     loco_action: np.ndarray
     """Raw loco network output (12)."""
     loco_command: np.ndarray
-    """The command the loco policy received, clamped to LOCO_COMMAND_LIMITS (3)."""
+    """The command the loco policy received, clamped into [LOCO_COMMAND_LOW, LOCO_COMMAND_HIGH] (3)."""
     shield_command: np.ndarray | None = None
     """Raw shield output (3), where a shield runs."""
     nav_command: np.ndarray | None = None
@@ -269,7 +270,8 @@ class Pipeline:
         scales[["hip" in n for n in names]] *= float(meta["hip_scale_factor"])
         self._action_scales = scales
         self._alpha = float(meta["action_smoothing"])
-        self._limits = np.asarray(LOCO_COMMAND_LIMITS, np.float32)
+        self._command_low = np.asarray(LOCO_COMMAND_LOW, np.float32)
+        self._command_high = np.asarray(LOCO_COMMAND_HIGH, np.float32)
 
     def _check_ray_policy(self, module: str) -> None:
         policy = self.policies[module]
@@ -360,7 +362,7 @@ class Pipeline:
                        "last_action": self._prev["shield"]}
             command = self._run("shield", timings, self._shield_obs(sources), rays[None])
             out["shield_command"] = command
-        loco_command = np.clip(command, -self._limits, self._limits)
+        loco_command = np.clip(command, self._command_low, self._command_high)
         prev = self._prev["loco"]
         sources = {"base_ang_vel_b": gyro, "projected_gravity": gravity, "command_lin_vel_xy": loco_command[:2],
                    "command_ang_vel_z": loco_command[2:], "joint_pos_minus_default": q - self._q0_f32,

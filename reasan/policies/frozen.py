@@ -13,14 +13,15 @@ import torch
 
 from reasan.deploy.model_check import check_model
 from reasan.deploy.policy import Policy
-from reasan.interface import LOCO_COMMAND_LIMITS
+from reasan.interface import LOCO_COMMAND_HIGH, LOCO_COMMAND_LOW
 from reasan.policies.runners import load_policy
 
 
 def clamp_loco_command(command: torch.Tensor) -> torch.Tensor:
-    """(N, 3) upper-module output -> a command inside LOCO_COMMAND_LIMITS."""
-    limit = torch.tensor(LOCO_COMMAND_LIMITS, device=command.device, dtype=command.dtype)
-    return torch.maximum(torch.minimum(command, limit), -limit)
+    """(N, 3) upper-module output -> the command the loco receives, inside [LOCO_COMMAND_LOW, LOCO_COMMAND_HIGH]."""
+    low = torch.tensor(LOCO_COMMAND_LOW, device=command.device, dtype=command.dtype)
+    high = torch.tensor(LOCO_COMMAND_HIGH, device=command.device, dtype=command.dtype)
+    return torch.maximum(torch.minimum(command, high), low)
 
 
 def load_frozen(path: Path, family: str, num_envs: int, device: str | torch.device = "cpu",

@@ -5,12 +5,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from reasan.interface import LOCO_COMMAND_HIGH, LOCO_COMMAND_LOW
+
 
 @dataclass
 class CommandCfg:
-    lin_vel_x_range_m_s: tuple[float, float] = (-1.0, 2.5)
-    lin_vel_y_range_m_s: tuple[float, float] = (-1.5, 1.5)
-    ang_vel_z_range_rad_s: tuple[float, float] = (-3.0, 3.0)
+    """The defaults are the box that commands are clamped into in front of a frozen loco (reasan.interface)."""
+
+    lin_vel_x_range_m_s: tuple[float, float] = (LOCO_COMMAND_LOW[0], LOCO_COMMAND_HIGH[0])
+    lin_vel_y_range_m_s: tuple[float, float] = (LOCO_COMMAND_LOW[1], LOCO_COMMAND_HIGH[1])
+    ang_vel_z_range_rad_s: tuple[float, float] = (LOCO_COMMAND_LOW[2], LOCO_COMMAND_HIGH[2])
     keep_prob: tuple[float, float, float] = (0.8, 0.5, 0.5)
     """Each component is kept with this probability, else zeroed."""
     resample_interval_s: tuple[float, float] = (4.0, 4.0)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import torch
 
-from reasan.policies.frozen import LOCO_COMMAND_LIMITS
+from reasan.interface import LOCO_COMMAND_LIMITS
 from reasan.sim.kinematic import ResponseModel
 from reasan.tasks.bodies import PhysicsBody
 

@@ -18,8 +18,7 @@ import torch
 from tensordict import TensorDict
 
 from reasan.errors import ReasanError
-from reasan.policies.frozen import LOCO_COMMAND_LIMITS
-from reasan.interface import NUM_RAYS
+from reasan.interface import LOCO_COMMAND_LIMITS, NUM_RAYS
 from reasan.raycast.fan import LAYER_HEIGHTS_M, fan_angles_rad
 from reasan.raycast.fan_torch import cast_fan_single_origin
 from reasan.robots.go2 import go2
