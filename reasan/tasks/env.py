@@ -38,9 +38,14 @@ class BatchedEnv(VecEnv, abc.ABC):
         self.max_episode_length = int(round(cfg.episode_length_s / step_dt))
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
-        self.unstable_resets = 0
+        self._unstable_count = torch.zeros((), dtype=torch.long, device=self.device)
         self._episode_sums: dict[str, torch.Tensor] = {}
         self._obs: TensorDict | None = None
+
+    @property
+    def unstable_resets(self) -> int:
+        """Worlds reset after a simulation failure so far (a host read: the step itself never syncs for it)."""
+        return int(self._unstable_count)
 
     # -- hooks ---------------------------------------------------------------------------------------
     @abc.abstractmethod
@@ -60,8 +65,8 @@ class BatchedEnv(VecEnv, abc.ABC):
         """(terminated (N,) bool, reasons name -> (N,) bool) for non-timeout episode ends."""
 
     @abc.abstractmethod
-    def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float]:
-        """Reset these episodes; return scalars to log (e.g. curriculum)."""
+    def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float | torch.Tensor]:
+        """Reset these episodes; return scalars to log (e.g. curriculum): floats or 0-d tensors."""
 
     @abc.abstractmethod
     def _step_events(self) -> None:
@@ -122,14 +127,14 @@ class BatchedEnv(VecEnv, abc.ABC):
         if env_ids.numel() > 0:
             if self.keep_final_obs:
                 extras["final_obs"] = self._observations()[env_ids]
+            # log values stay 0-d device tensors: the trainer reads them all at once when the iteration ends
             ended = max(int(env_ids.numel()), 1)
             for name, flag in reasons.items():
-                log[f"/termination/{name}"] = float((flag & terminated)[env_ids].sum()) / ended
-            log["/termination/time_out"] = float((time_outs & ~unstable)[env_ids].sum()) / ended
+                log[f"/termination/{name}"] = (flag & terminated)[env_ids].float().sum() / ended
+            log["/termination/time_out"] = (time_outs & ~unstable)[env_ids].float().sum() / ended
             self._reset_and_log(env_ids, log)
-        if bool(unstable.any()):
-            self.unstable_resets += int(unstable.sum())
-        log["/sim/unstable_resets_total"] = float(self.unstable_resets)
+        self._unstable_count = self._unstable_count + unstable.sum()  # a new tensor: earlier logs keep their value
+        log["/sim/unstable_resets_total"] = self._unstable_count.float()
         self._step_events()
         self._obs = self._observations()
         return self._obs, reward, dones, extras
@@ -137,7 +142,7 @@ class BatchedEnv(VecEnv, abc.ABC):
     def _reset_and_log(self, env_ids: torch.Tensor, log: dict) -> None:
         episode_s = (self.episode_length_buf[env_ids].float() * self.step_dt).clamp(min=self.step_dt)
         for name, sums in self._episode_sums.items():
-            log[f"/episode_reward/{name}"] = float((sums[env_ids] / episode_s).mean())
+            log[f"/episode_reward/{name}"] = (sums[env_ids] / episode_s).mean()
         log.update(self._reset_envs(env_ids))  # the task still sees the ended episodes' sums and lengths
         for sums in self._episode_sums.values():
             sums[env_ids] = 0.0

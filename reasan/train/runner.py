@@ -78,6 +78,18 @@ def check_compatible(infos: dict, expected: dict, path: Path) -> None:
                           f"task {expected['task']!r} needs {expected['obs_dims']} and {expected['num_actions']}")
 
 
+def mean_logs(logs: dict[str, list]) -> dict[str, float]:
+    """Each key's mean over the iteration's steps. The env logs 0-d device tensors (or floats) so that its step
+    never waits for the device; here they are read back in one transfer."""
+    tensors = [v for vs in logs.values() for v in vs if isinstance(v, torch.Tensor)]
+    if not tensors:
+        return {k: sum(float(v) for v in vs) / len(vs) for k, vs in logs.items()}
+    device = tensors[0].device
+    means = torch.stack([torch.stack([torch.as_tensor(v, dtype=torch.float32, device=device) for v in vs]).mean()
+                         for vs in logs.values()])
+    return dict(zip(logs, means.tolist()))
+
+
 class Trainer:
     """Runs PPO on one env; ``train`` may be called once per process."""
 
@@ -260,8 +272,8 @@ class Trainer:
 
     def _log(self, writer, it, logs, losses, stats, rewards_hist, lengths_hist, batch, iter_s, collect_s, end, started,
              max_minutes, verbose):
-        for key, values in logs.items():
-            writer.add_scalar(key.lstrip("/"), sum(float(v) for v in values) / len(values), it)
+        for key, value in mean_logs(logs).items():
+            writer.add_scalar(key.lstrip("/"), value, it)
         for key, value in losses.items():
             writer.add_scalar(f"Loss/{key}", value, it)
         for key, value in stats.items():

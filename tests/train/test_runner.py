@@ -10,7 +10,7 @@ import torch
 from reasan.errors import ReasanError
 from reasan.tasks.registry import get_task
 from reasan.train.checkpoint import latest_checkpoint, load_checkpoint, save_atomic
-from reasan.train.runner import Trainer, check_compatible, checkpoint_infos
+from reasan.train.runner import Trainer, check_compatible, checkpoint_infos, mean_logs
 
 ITERS, ENVS, STEPS = 3, 16, 24
 
@@ -34,6 +34,26 @@ def test_training_writes_checkpoint_and_events(trained_run):
     assert any(t.startswith("Loss/") for t in scalars)
     assert "sim/unstable_resets_total" in scalars
     assert [e.step for e in acc.Scalars("Perf/env_steps_per_s")] == list(range(ITERS))
+
+
+def test_mean_logs_reads_device_tensors_and_floats_alike():
+    logs = {"a": [torch.tensor(1.0), torch.tensor(3.0)], "b": [1.0, 2.0], "c": [torch.tensor(2.0), 4.0]}
+    assert mean_logs(logs) == {"a": 2.0, "b": 1.5, "c": 3.0}
+    assert mean_logs({"b": [0.5]}) == {"b": 0.5} and mean_logs({}) == {}
+
+
+def test_env_logs_stay_on_the_device(make_loco_cfg):
+    """The step hands back 0-d tensors, not floats: a float would wait for the device at every step."""
+    from reasan.tasks.loco import LocoEnv
+
+    env = LocoEnv(make_loco_cfg(2, clean=True))
+    env.sim.qvel[0] = float("nan")  # world 0 resets: the ended-episode statistics are logged
+    _, _, _, extras = env.step(torch.zeros(2, 12))
+    assert any(k.startswith("/episode_reward/") for k in extras["log"])
+    for key, value in extras["log"].items():
+        if key.startswith(("/episode_reward/", "/termination/", "/sim/")):
+            assert isinstance(value, torch.Tensor) and value.dim() == 0, key
+    assert env.unstable_resets == 1 and float(extras["log"]["/sim/unstable_resets_total"]) == 1.0
 
 
 def test_checkpoint_contents(checkpoint_path):
