@@ -24,6 +24,7 @@ def _sync() -> None:
 def bench_update(num_envs: int, backend: str | None, device: str, threads: int, iterations: int,
                  overrides: list[str] | None = None, top: int = 12) -> dict:
     """Profile ``iterations`` loco PPO iterations after one warm-up; overrides are ``agent.`` --set items."""
+    from torch.autograd import DeviceType
     from torch.profiler import ProfilerActivity, profile
 
     from reasan import config
@@ -49,11 +50,17 @@ def bench_update(num_envs: int, backend: str | None, device: str, threads: int, 
             _sync()
         wall_s = time.perf_counter() - start
     events = prof.key_averages()
-    by_name = {e.key: e for e in events}
+    # a record_function range on CUDA appears twice, host-side and as a device annotation (no host time)
+    by_name = {e.key: e for e in events if e.device_type == DeviceType.CPU}
+    on_device = {e.key: e for e in events if e.device_type != DeviceType.CPU}
 
     def total_ms(name: str) -> float:
         e = by_name.get(name)
         return 0.0 if e is None else e.cpu_time_total / 1e3 / iterations
+
+    def device_ms(name: str) -> float:
+        e = on_device.get(name)
+        return 0.0 if e is None else e.device_time_total / 1e3 / iterations
 
     def count(names) -> float:
         return sum(by_name[n].count for n in names if n in by_name) / iterations
@@ -70,6 +77,7 @@ def bench_update(num_envs: int, backend: str | None, device: str, threads: int, 
                 "mixed_precision": cfg.agent.ppo.use_mixed_precision},
         "iteration_ms": wall_s * 1e3 / iterations, "env_steps_per_s": steps * iterations / wall_s,
         "phases_ms": {name.split(".")[1]: total_ms(name) for name in PHASES},
+        "phases_device_ms": {name.split(".")[1]: device_ms(name) for name in PHASES} if cuda else {},
         "host_syncs": count(SYNC_EVENTS), "scalar_reads": count(SCALAR_READS),
         "top_ops": [{"name": e.key, "self_ms": getattr(e, self_key) / 1e3 / iterations, "calls": e.count / iterations}
                     for e in ranked],
@@ -83,6 +91,8 @@ def print_update(r: dict) -> None:
           f"bf16 {p['mixed_precision']}")
     print(f"iteration {r['iteration_ms']:.1f} ms = {r['env_steps_per_s']:,.0f} env-steps/s with the update; "
           + ", ".join(f"{k} {v:.1f} ms" for k, v in r["phases_ms"].items()))
+    if r["phases_device_ms"]:
+        print("device time in those phases: " + ", ".join(f"{k} {v:.1f} ms" for k, v in r["phases_device_ms"].items()))
     print(f"per iteration: {r['host_syncs']:.0f} host syncs (stream/device/event synchronize), "
           f"{r['scalar_reads']:.0f} scalar reads (.item())")
     print(f"{'operator':<48} {'self ms':>9} {'calls':>7}")
