@@ -43,8 +43,7 @@ class GuidanceExpertCfg:
     yaw_gain: float = 3.0
     """w_z = yaw_gain x heading error of the travel direction, rad/s per rad."""
     max_yaw_rate_rad_s: float = 3.0
-    """The loco's own limit: it achieves only ~0.15 of the commanded yaw rate (3 rad/s turns it ~0.4 rad/s, 1 rad/s
-    hardly at all), so the gain and the cap are high."""
+    """The loco's own limit (the shipped loco reaches about +-2.9 rad/s there, models/loco/response.json)."""
     max_lateral_m_s: float = 1.0
     max_backward_m_s: float = 0.8
     """The velocity is scaled down (its direction kept) to these limits of the loco's comfortable box."""
