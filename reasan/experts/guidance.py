@@ -22,9 +22,9 @@ from reasan.scene.guidance import BatchedGuidance
 
 @dataclass
 class GuidanceExpertCfg:
-    max_speed_m_s: float = 1.5
-    """Speed along the path where nothing slows it (the goal-direction command's 1.5 m/s: ScaSparse's 10-15 m in 15 s
-    need ~1 m/s on average, and the loco tracks 1.5 m/s forward)."""
+    max_speed_m_s: float = 2.5
+    """Speed along a straight, clear path (the loco's forward limit: ScaSparse's 10-15 m in 15 s need ~1 m/s on
+    average, and the shield takes about a third off a fast command among obstacles)."""
     lookahead_m: float = 1.0
     """Arc length along the field's path from the robot's projection to the point the command heads for."""
     goal_speed_gain_1_s: float = 1.0
@@ -32,9 +32,13 @@ class GuidanceExpertCfg:
     stop_radius_m: float = 0.3
     """Within this of the goal the robot no longer turns."""
     slow_clearance_m: float = 0.3
-    full_speed_clearance_m: float = 1.2
-    """Clearance (base centre to the nearest obstacle footprint) from which the speed ramps up linearly to full: a
-    maze corridor's ~0.8 m gives ~0.8 m/s (faster crashed into walls), open ground the full speed."""
+    full_speed_clearance_m: float = 0.8
+    """Clearance (base centre to the nearest obstacle footprint) from which the speed ramps up linearly to full (a
+    maze corridor's ~0.8 m is clear enough: corners, below, slow the robot there)."""
+    corner_speed_m_s: float = 0.8
+    """Speed cap where the path turns by a right angle within corner_lookahead_m past the carrot; linear in the
+    turn up to max_speed_m_s on a straight path (corners, not open ground, are where a fast robot crashes)."""
+    corner_lookahead_m: float = 2.0
     min_speed_fraction: float = 0.3
     """Speed fraction kept at or below slow_clearance_m (the shield keeps it off the obstacle)."""
     misaligned_speed_fraction: float = 0.6
@@ -51,7 +55,8 @@ class GuidanceExpertCfg:
 
 def check_cfg(cfg: GuidanceExpertCfg) -> None:
     """One-line ReasanError for values the expert cannot work with."""
-    for name in ("max_speed_m_s", "lookahead_m", "goal_speed_gain_1_s", "max_lateral_m_s", "max_backward_m_s"):
+    for name in ("max_speed_m_s", "lookahead_m", "goal_speed_gain_1_s", "max_lateral_m_s", "max_backward_m_s",
+                 "corner_speed_m_s", "corner_lookahead_m"):
         if not getattr(cfg, name) > 0.0:
             raise ReasanError(f"guidance expert: {name}={getattr(cfg, name)} must be positive (set expert.{name})")
     if not cfg.full_speed_clearance_m > cfg.slow_clearance_m:
@@ -124,6 +129,11 @@ def follow_command(path_b: torch.Tensor, goal_b: torch.Tensor, clearance_m: torc
     speed = (cfg.goal_speed_gain_1_s * goal_m).clamp(max=cfg.max_speed_m_s)
     ramp = (clearance_m - cfg.slow_clearance_m) / (cfg.full_speed_clearance_m - cfg.slow_clearance_m)
     speed = speed * ramp.clamp(cfg.min_speed_fraction, 1.0)
+    beyond = carrot(path_b, cfg.lookahead_m + cfg.corner_lookahead_m) - target
+    ahead = beyond / beyond.norm(dim=1).clamp(min=1e-6)[:, None]
+    turn = torch.acos((ahead * travel).sum(dim=1).clamp(-1.0, 1.0)) * (beyond.norm(dim=1) > 1e-3)  # (N,) rad
+    corner_cap = cfg.corner_speed_m_s + (cfg.max_speed_m_s - cfg.corner_speed_m_s) * (1.0 - turn / (0.5 * math.pi)).clamp(min=0.0)
+    speed = torch.minimum(speed, corner_cap)
     speed = speed * (1.0 - (1.0 - cfg.misaligned_speed_fraction) * heading.abs() / math.pi)
     v = speed[:, None] * travel * (reach > 1e-6)[:, None]
     # scale, not clip: a clipped component would turn the velocity off the path

@@ -69,7 +69,7 @@ def test_yaw_turns_toward_travel_and_forward_speed_waits():
     assert cmd[2].item() == pytest.approx(-min(CFG.yaw_gain * math.pi / 2, CFG.max_yaw_rate_rad_s), abs=1e-5)
     # straight behind: backs off slowly (within the backward limit) and turns at the cap
     back = command_in(field, (1.125, 0.375), math.pi - 1e-3, (9.875, 0.375))
-    assert -CFG.max_backward_m_s <= back[0].item() < 0.0 and abs(back[2].item()) == pytest.approx(CFG.max_yaw_rate_rad_s)
+    assert -CFG.max_backward_m_s - 1e-6 <= back[0].item() < 0.0 and abs(back[2].item()) == pytest.approx(CFG.max_yaw_rate_rad_s)
 
 
 def test_look_ahead_rounds_a_corner():
@@ -80,6 +80,22 @@ def test_look_ahead_rounds_a_corner():
     assert torch.allclose(carrot(path - torch.tensor([0.2, 0.1]), 1.5), torch.tensor([[0.8, 0.6]]), atol=1e-6)
     # a path shorter than the look-ahead ends at its last point (the goal)
     assert torch.allclose(carrot(path, 10.0), torch.tensor([[1.0, 1.5]]))
+
+
+def test_a_corner_ahead_slows_the_robot():
+    """A right-angle turn just past the carrot caps the speed at corner_speed_m_s; half of one, halfway."""
+    far_goal, clear = torch.tensor([[20.0, 0.0]]), torch.tensor([FAR_M])
+    leg = torch.linspace(0.0, 1.0, 5)
+    up = torch.stack([torch.ones(8), torch.linspace(0.25, 4.0, 8)], dim=1)  # +x for 1 m, then +y
+    corner = torch.cat([torch.stack([leg, torch.zeros(5)], dim=1), up])[None]
+    cmd = follow_command(corner, far_goal, clear, CFG)[0]
+    assert cmd[:2].norm().item() == pytest.approx(CFG.corner_speed_m_s, abs=1e-4)
+    straight = torch.stack([torch.linspace(0.0, 8.0, 13), torch.zeros(13)], dim=1)[None]
+    assert follow_command(straight, far_goal, clear, CFG)[0, 0].item() == pytest.approx(CFG.max_speed_m_s, abs=1e-5)
+    bend = torch.tensor([[1.0, 0.0]]) + torch.linspace(0.25, 4.0, 8)[:, None] * math.sqrt(0.5)  # then 45 degrees
+    diagonal = torch.cat([torch.stack([leg, torch.zeros(5)], dim=1), bend])[None]
+    half = 0.5 * (CFG.corner_speed_m_s + CFG.max_speed_m_s)
+    assert follow_command(diagonal, far_goal, clear, CFG)[0, :2].norm().item() == pytest.approx(half, abs=0.05)
 
 
 def test_path_ends_at_the_goal_and_falls_back_to_it_without_guidance():
