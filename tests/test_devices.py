@@ -23,6 +23,12 @@ def test_cpu_and_bad_names():
 
 def test_warp_starts_without_banner_or_module_lines():
     pytest.importorskip("warp")
+    from reasan.devices import import_warp
+
+    wp = import_warp()
+    wp.init()
+    if not wp.is_cpu_available():
+        pytest.skip("this warp install has no CPU runtime (the subprocess casts on the CPU)")
     code = ("from reasan.devices import import_warp\n"
             "wp = import_warp()\n"
             "wp.init()\n"

@@ -17,7 +17,20 @@ from reasan.scene.layouts import CYLINDER, ObstacleLayout, maze_layout  # noqa: 
 from reasan.scene.triangles import MESH_SOURCE, TriangleSoup, box_triangles  # noqa: E402
 
 TOL_M = 1e-4
-DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+
+
+def _warp_has_cpu() -> bool:
+    from reasan.devices import import_warp
+
+    wp = import_warp()
+    wp.init()
+    return wp.is_cpu_available()
+
+
+WARP_CPU = _warp_has_cpu()
+"""False for a warp build without its CPU runtime (CUDA only): the tests on warp's CPU device skip there."""
+DEVICES = (["cpu"] if WARP_CPU else []) + (["cuda"] if torch.cuda.is_available() else [])
+needs_warp_cpu = pytest.mark.skipif(not WARP_CPU, reason="this warp install has no CPU runtime")
 
 
 @pytest.fixture(scope="module")
@@ -102,6 +115,7 @@ def test_maze_lidar_matches_mj_multiray(mazes, mujoco_scene, device):
         assert np.abs(ours[near] - dist[near]).max() < TOL_M
 
 
+@needs_warp_cpu
 def test_bvh_plus_primitives_equal_the_primitive_fan():
     """Static boxes in the BVH, a static cylinder and the moving slots as primitives: the nearer of the two is
     the primitive fan over every slot, ids and velocities included."""
@@ -135,6 +149,7 @@ def test_bvh_plus_primitives_equal_the_primitive_fan():
     assert bool((ref.obstacle_id >= layout.max_obstacles).any())  # the primitives are seen
 
 
+@needs_warp_cpu
 def test_shared_scene_offsets_and_clearance():
     """One mesh for three worlds at different offsets: each world sees the scene from its own spawn."""
     verts, faces = box_triangles(np.array([[3.0, 0.0]]), np.array([[0.5, 2.0]]), np.array([0.0]), np.array([1.0]))
@@ -152,6 +167,7 @@ def test_shared_scene_offsets_and_clearance():
         clearance_bvh(base[:2], StaticBvh.from_layout(maze_layout(2, seed=0, rows=3, cols=3)[0]))
 
 
+@needs_warp_cpu
 def test_lidar_bvh_equals_the_primitive_lidar_on_boxes():
     layout, _, _, _ = maze_layout(2, seed=8, rows=8, cols=8)
     bvh = StaticBvh.from_layout(layout)
@@ -167,6 +183,7 @@ def test_lidar_bvh_equals_the_primitive_lidar_on_boxes():
     assert torch.equal(capped[ref < 1.99], got[ref < 1.99]) and (capped[ref > 2.01] == LIDAR_MISS_M).all()
 
 
+@needs_warp_cpu
 def test_bench_maze_prints_a_row(capsys):
     from reasan.cli import bench
 

@@ -39,7 +39,11 @@ def test_fan_on_cuda_matches_the_torch_fan(device):
     got = cast_fan(fan_origins_w(cuda(base), cuda(heading)), cuda(heading), *map(cuda, (kind, center, half, yaw, height, vel)),
                    reference_w=cuda(base))
     assert got.distance_m.is_cuda
-    assert torch.allclose(got.distance_m.cpu().clamp(max=10.0), ref.distance_m.clamp(max=10.0), atol=1e-4)
+    diff = (got.distance_m.cpu().clamp(max=10.0) - ref.distance_m.clamp(max=10.0)).abs()
+    bad = (diff > 1e-4).nonzero()
+    assert bad.numel() == 0, (f"{len(bad)} of {diff.numel()} rays differ (max {float(diff.max()):.4g} m); first (world, "
+                              f"layer, ray): {bad[:5].tolist()}, cuda {got.distance_m.cpu()[tuple(bad[0])]:.4f} m, "
+                              f"torch {ref.distance_m[tuple(bad[0])]:.4f} m")
     assert torch.equal(got.obstacle_id.cpu(), ref.obstacle_id)
     assert bool((ref.obstacle_id >= 0).any()) and bool((ref.obstacle_id < 0).any())
 
