@@ -132,7 +132,8 @@ def follow_command(path_b: torch.Tensor, goal_b: torch.Tensor, clearance_m: torc
     beyond = carrot(path_b, cfg.lookahead_m + cfg.corner_lookahead_m) - target
     ahead = beyond / beyond.norm(dim=1).clamp(min=1e-6)[:, None]
     turn = torch.acos((ahead * travel).sum(dim=1).clamp(-1.0, 1.0)) * (beyond.norm(dim=1) > 1e-3)  # (N,) rad
-    corner_cap = cfg.corner_speed_m_s + (cfg.max_speed_m_s - cfg.corner_speed_m_s) * (1.0 - turn / (0.5 * math.pi)).clamp(min=0.0)
+    straightness = (1.0 - turn / (0.5 * math.pi)).clamp(min=0.0)  # 1 on a straight path, 0 at a right angle or more
+    corner_cap = cfg.corner_speed_m_s + (cfg.max_speed_m_s - cfg.corner_speed_m_s) * straightness
     speed = torch.minimum(speed, corner_cap)
     speed = speed * (1.0 - (1.0 - cfg.misaligned_speed_fraction) * heading.abs() / math.pi)
     v = speed[:, None] * travel * (reach > 1e-6)[:, None]
