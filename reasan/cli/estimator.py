@@ -49,8 +49,6 @@ def resolve_cfg(args, init: dict | None = None) -> EstimatorTrainCfg:
     """Defaults, or the resumed run's config, with the command line's options on top; ``init``: the --init
     weights (load_initial_weights), whose variant is the default."""
     cfg = EstimatorTrainCfg()
-    if args.resume is not None and args.init is not None:
-        raise ReasanError("--resume continues a run and --init starts one from other weights; pass one of them")
     if args.resume is not None:
         cfg = config.from_dict(EstimatorTrainCfg, load_estimator_checkpoint(args.resume)["cfg"])
     if init is not None:
@@ -76,6 +74,8 @@ def train_main(argv: list[str]) -> dict:
     Returns {"run_dir", "records" (per epoch trained), "export" (summary or None)}."""
     args = build_parser().parse_args(argv)
     set_quiet(args.quiet)
+    if args.resume is not None and args.init is not None:  # before any file is read
+        raise ReasanError("--resume continues a run and --init starts one from other weights; pass one of them")
     init = None if args.init is None else load_initial_weights(args.init)
     cfg = resolve_cfg(args, init)
     for split in ("train", "val"):
