@@ -55,6 +55,15 @@ def import_warp():
     return wp
 
 
+def warp_has_cpu() -> bool:
+    """Whether warp is installed with its CPU runtime (warp-clang); a CUDA-only build of warp lacks it."""
+    wp = import_warp()
+    if wp is None:
+        return False
+    wp.init()
+    return wp.is_cpu_available()
+
+
 def torch_device(device: str | torch.device) -> torch.device:
     """The indexed torch device: ``cuda`` becomes ``cuda:<current>``; a bad name is a one-line error."""
     try:
@@ -90,10 +99,7 @@ def require_warp_backend(device: str | torch.device) -> torch.device:
     if str(device).startswith("cuda") and not torch.cuda.is_available():
         raise ReasanError(f"--backend warp on {device} but torch sees no CUDA device; use --backend cpu")
     dev = torch_device(device)
-    if dev.type == "cpu":
-        wp = import_warp()
-        wp.init()
-        if not wp.is_cpu_available():
-            raise ReasanError("--backend warp on cpu needs warp's CPU runtime (warp-clang), which this warp install "
-                              "lacks; use --backend cpu or a CUDA device")
+    if dev.type == "cpu" and not warp_has_cpu():
+        raise ReasanError("--backend warp on cpu needs warp's CPU runtime (warp-clang), which this warp install "
+                          "lacks; use --backend cpu or a CUDA device")
     return dev

@@ -6,7 +6,7 @@ import sys
 import pytest
 import torch
 
-from reasan.devices import torch_device, warp_device
+from reasan.devices import torch_device, warp_device, warp_has_cpu
 from reasan.errors import ReasanError
 
 
@@ -23,11 +23,7 @@ def test_cpu_and_bad_names():
 
 def test_warp_starts_without_banner_or_module_lines():
     pytest.importorskip("warp")
-    from reasan.devices import import_warp
-
-    wp = import_warp()
-    wp.init()
-    if not wp.is_cpu_available():
+    if not warp_has_cpu():
         pytest.skip("this warp install has no CPU runtime (the subprocess casts on the CPU)")
     code = ("from reasan.devices import import_warp\n"
             "wp = import_warp()\n"

@@ -10,6 +10,7 @@ import torch
 
 pytest.importorskip("warp")
 
+from reasan.devices import warp_has_cpu  # noqa: E402
 from reasan.raycast.bvh import StaticBvh, cast_fan_bvh, cast_lidar_bvh, clearance_bvh, nearer  # noqa: E402
 from reasan.raycast.fan import MISS_DISTANCE_M, cast_fan, fan_angles_rad, fan_origins_w  # noqa: E402
 from reasan.raycast.lidar import LIDAR_MISS_M, cast_lidar  # noqa: E402
@@ -18,16 +19,7 @@ from reasan.scene.triangles import MESH_SOURCE, TriangleSoup, box_triangles  # n
 
 TOL_M = 1e-4
 
-
-def _warp_has_cpu() -> bool:
-    from reasan.devices import import_warp
-
-    wp = import_warp()
-    wp.init()
-    return wp.is_cpu_available()
-
-
-WARP_CPU = _warp_has_cpu()
+WARP_CPU = warp_has_cpu()
 """False for a warp build without its CPU runtime (CUDA only): the tests on warp's CPU device skip there."""
 DEVICES = (["cpu"] if WARP_CPU else []) + (["cuda"] if torch.cuda.is_available() else [])
 needs_warp_cpu = pytest.mark.skipif(not WARP_CPU, reason="this warp install has no CPU runtime")

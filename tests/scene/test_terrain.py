@@ -113,11 +113,9 @@ def _backends() -> list[str]:
     """cpu, and warp where mujoco_warp and warp's CPU device are installed (CUDA is not needed)."""
     if importlib.util.find_spec("mujoco_warp") is None:
         return ["cpu"]
-    from reasan.devices import import_warp
+    from reasan.devices import warp_has_cpu
 
-    wp = import_warp()
-    wp.init()
-    return ["cpu", "warp"] if wp.is_cpu_available() else ["cpu"]
+    return ["cpu", "warp"] if warp_has_cpu() else ["cpu"]
 
 
 @pytest.mark.parametrize("backend", _backends())

@@ -4,12 +4,11 @@ import pytest
 import torch
 
 pytest.importorskip("mujoco_warp")
-from reasan.devices import import_warp  # noqa: E402
+from reasan.devices import warp_has_cpu  # noqa: E402
 
 from reasan.tasks.loco import LocoEnv  # noqa: E402
 from reasan.tasks.loco_cfg import LocoEnvCfg  # noqa: E402
 
-wp = import_warp()
 
 BASE_POS_TOL_M = 1e-4
 """Base position agreement after 1 s; float32 (warp) vs float64 (cpu) drift stays far below this."""
@@ -17,10 +16,8 @@ JOINT_TOL_RAD = 1e-3
 
 
 WARP_DEVICE = "cuda" if torch.cuda.is_available() else "cpu"
-if WARP_DEVICE == "cpu":
-    wp.init()
-    if not wp.is_cpu_available():
-        pytest.skip("this warp install has neither CUDA nor its CPU runtime", allow_module_level=True)
+if WARP_DEVICE == "cpu" and not warp_has_cpu():
+    pytest.skip("this warp install has neither CUDA nor its CPU runtime", allow_module_level=True)
 
 
 def _env(backend: str) -> LocoEnv:
