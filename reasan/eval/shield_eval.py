@@ -44,7 +44,9 @@ DEFAULT_SHIELD = MODELS_DIR / "shield"
 DEFAULT_LOCO = MODELS_DIR / "loco"
 SCENARIOS = ("herding", "softchase", "free_space")
 REA, PASS_THROUGH, CBF, EXPERT = "REA", "pass-through", "CBF, no learning", "expert (privileged)"
-ROWS = {"rea": REA, "pass-through": PASS_THROUGH, "cbf": CBF, "expert": EXPERT}
+PREDICTIVE, RAY_PREDICTIVE = "predictive expert (privileged)", "predictive, no learning"
+ROWS = {"rea": REA, "pass-through": PASS_THROUGH, "cbf": CBF, "expert": EXPERT, "predictive": PREDICTIVE,
+        "ray-predictive": RAY_PREDICTIVE}
 """--modules names of the shield benchmark -> row labels."""
 COMMAND_SLICE = slice(6, 9)
 """Where the input command sits in the shield's proprio observation."""
@@ -106,9 +108,12 @@ def load_shield(path: Path | None, batch: int) -> Policy:
 
 def make_rows(names: list[str], batch: int, shield_model: Path | None, loco_model) -> dict[str, Policy]:
     """The benchmark's rows by --modules name (ROWS): the learned shield, the pass-through baseline, the barrier
-    filter over the rays (reasan.experts.ray_cbf) and the privileged expert (reasan.experts.teacher)."""
+    filter over the rays (reasan.experts.ray_cbf), the privileged barrier expert (reasan.experts.teacher), the
+    privileged predictive expert (reasan.experts.predictive) and the predictive filter over the rays
+    (reasan.experts.ray_predictive)."""
     from reasan.experts.ray_cbf import RayCbfShield
-    from reasan.experts.teacher import PrivilegedShield
+    from reasan.experts.ray_predictive import RayPredictiveShield
+    from reasan.experts.teacher import PrivilegedPredictiveShield, PrivilegedShield
 
     rows: dict[str, Policy] = {}
     for name in names:
@@ -124,6 +129,10 @@ def make_rows(names: list[str], batch: int, shield_model: Path | None, loco_mode
             rows[label] = PassThrough(batch)
         elif label == CBF:
             rows[label] = RayCbfShield.for_loco(batch, loco_model)
+        elif label == RAY_PREDICTIVE:
+            rows[label] = RayPredictiveShield.for_loco(batch, loco_model)
+        elif label == PREDICTIVE:
+            rows[label] = PrivilegedPredictiveShield(batch)
         else:
             rows[label] = PrivilegedShield(batch)
     if not rows:

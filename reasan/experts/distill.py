@@ -12,21 +12,28 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from reasan.errors import ReasanError
-from reasan.experts import guidance, safety
+from reasan.experts import guidance, predictive, safety
 from reasan.experts.guidance import GuidanceExpertCfg
+from reasan.experts.predictive import PredictiveExpertCfg
 from reasan.experts.safety import SafetyExpertCfg
 from reasan.experts.teacher import CLEAN_RAYS_GROUP, EXPERT_GROUP
 from reasan.policies.agent import ACTOR_OBS_GROUPS, RayAgentCfg
 
 EXPERTS = {"safety": "reasan.experts.teacher:SafetyExpertModel",
            "ray-cbf": "reasan.experts.teacher:RayCbfExpertModel",
+           "predictive": "reasan.experts.teacher:PredictiveExpertModel",
+           "ray-predictive": "reasan.experts.teacher:RayPredictiveExpertModel",
            "guidance": "reasan.experts.nav_expert:GuidanceExpertModel"}
-"""Expert names (agent.expert_name) -> rsl-rl teacher classes. "safety" is privileged (ground-truth obstacles);
-"ray-cbf" is the same filter over the student's own rays, without their noise (same config, SafetyExpertCfg)."""
-EXPERT_GROUPS = {"safety": [EXPERT_GROUP], "ray-cbf": ["proprio", CLEAN_RAYS_GROUP], "guidance": [EXPERT_GROUP]}
+"""Expert names (agent.expert_name) -> rsl-rl teacher classes. "safety" and "predictive" are privileged
+(ground-truth obstacles); "ray-cbf" and "ray-predictive" are the same filters over the student's own rays, without
+their noise. The barrier filters read agent.expert (SafetyExpertCfg), the predictive ones agent.predictive."""
+EXPERT_GROUPS = {"safety": [EXPERT_GROUP], "ray-cbf": ["proprio", CLEAN_RAYS_GROUP], "predictive": [EXPERT_GROUP],
+                 "ray-predictive": ["proprio", CLEAN_RAYS_GROUP], "guidance": [EXPERT_GROUP]}
 """Expert names -> the observation groups their teacher reads."""
-EXPERT_CHECKS = {"safety": safety.check_cfg, "ray-cbf": safety.check_cfg, "guidance": guidance.check_cfg}
+EXPERT_CHECKS = {"safety": safety.check_cfg, "ray-cbf": safety.check_cfg, "predictive": predictive.check_cfg,
+                 "ray-predictive": predictive.check_cfg, "guidance": guidance.check_cfg}
 """Expert names -> the check of their config (one-line errors)."""
+PREDICTIVE_EXPERTS = ("predictive", "ray-predictive")
 DISTILLATION, PPO = "distillation", "ppo"
 
 
@@ -63,18 +70,28 @@ class DistillAgentCfg(RayAgentCfg):
         return {
             "num_steps_per_env": self.num_steps_per_env, "save_interval": self.save_interval,
             "obs_groups": {"student": list(ACTOR_OBS_GROUPS), "teacher": EXPERT_GROUPS[self.expert_name]},
-            "student": student, "teacher": {"class_name": EXPERTS[self.expert_name], **vars(self.expert)},
+            "student": student, "teacher": {"class_name": EXPERTS[self.expert_name], **vars(self.teacher_cfg())},
             "algorithm": {"class_name": "rsl_rl.algorithms.Distillation", **vars(self.distillation)},
             "logger": "tensorboard", "check_for_nan": True,
         }
 
 
+    def teacher_cfg(self):
+        """The config of the expert that teaches (``expert`` unless a subclass has several)."""
+        return self.expert
+
+
 @dataclass
 class ShieldDistillAgentCfg(DistillAgentCfg):
-    """The shield's agent imitating the privileged safety expert."""
+    """The shield's agent imitating a safety expert: a barrier filter (``expert``) or a predictive one
+    (``predictive``), by expert_name."""
 
     expert_name: str = "safety"
     expert: SafetyExpertCfg = field(default_factory=SafetyExpertCfg)
+    predictive: PredictiveExpertCfg = field(default_factory=PredictiveExpertCfg)
+
+    def teacher_cfg(self):
+        return self.predictive if self.expert_name in PREDICTIVE_EXPERTS else self.expert
 
 
 @dataclass
@@ -95,7 +112,7 @@ def check_distill_cfg(cfg: DistillAgentCfg) -> None:
     """One-line ReasanError for an unknown expert or settings the distillation cannot run with."""
     if cfg.expert_name not in EXPERTS:
         raise ReasanError(f"unknown expert {cfg.expert_name!r} (agent.expert_name); valid: {', '.join(EXPERTS)}")
-    EXPERT_CHECKS[cfg.expert_name](cfg.expert)
+    EXPERT_CHECKS[cfg.expert_name](cfg.teacher_cfg())
     if cfg.distillation.gradient_length < 1 or cfg.num_steps_per_env % cfg.distillation.gradient_length:
         raise ReasanError(f"agent.distillation.gradient_length={cfg.distillation.gradient_length} must divide "
                           f"agent.num_steps_per_env={cfg.num_steps_per_env}")

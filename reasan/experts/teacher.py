@@ -14,6 +14,8 @@ import torch
 import torch.nn as nn
 
 from reasan.deploy.policy import Policy
+from reasan.experts import predictive
+from reasan.experts.predictive import PredictiveExpertCfg, predictive_command
 from reasan.experts.safety import Constraints, SafetyExpertCfg, check_cfg, safe_command
 from reasan.interface import NUM_RAYS
 
@@ -116,6 +118,42 @@ class RayCbfExpertModel(ExpertTeacher):
         return self.shield.act(obs["proprio"], obs[CLEAN_RAYS_GROUP])
 
 
+class PredictiveExpertModel(ExpertTeacher):
+    """The predictive filter (reasan.experts.predictive) over the shield task's "expert" group."""
+
+    name = "predictive expert"
+    cfg_type = PredictiveExpertCfg
+    check = staticmethod(predictive.check_cfg)
+
+    def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
+        command, vel_b, lag_s, cons = unpack(obs[EXPERT_GROUP])
+        return predictive_command(command, vel_b, cons, self.cfg, lag_s=lag_s)
+
+
+class RayPredictiveExpertModel(ExpertTeacher):
+    """The predictive filter over the rays (reasan.experts.ray_predictive) as teacher: like RayCbfExpertModel, it
+    reads the student's proprio group and its rays without the training noise. Stateful (range-rate filter)."""
+
+    name = "ray predictive expert"
+    cfg_type = PredictiveExpertCfg
+    check = staticmethod(predictive.check_cfg)
+    groups = ("proprio", CLEAN_RAYS_GROUP)
+
+    def __init__(self, obs, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int, **cfg):
+        super().__init__(obs, obs_groups, obs_set, output_dim, **cfg)
+        from reasan.experts.ray_predictive import RayPredictiveCfg, RayPredictiveShield
+
+        rays = obs[CLEAN_RAYS_GROUP]
+        self.shield = RayPredictiveShield(rays.shape[0], RayPredictiveCfg(predictive=self.cfg), device=rays.device)
+
+    def reset(self, dones=None, hidden_state=None) -> None:
+        if dones is not None:
+            self.shield.reset(dones.bool())
+
+    def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
+        return self.shield.act(obs["proprio"], obs[CLEAN_RAYS_GROUP])
+
+
 class PrivilegedShield(Policy):
     """The expert as a shield row of the benchmark: reads its env's ground truth (``bind(env)`` per scenario)."""
 
@@ -144,3 +182,19 @@ class PrivilegedShield(Policy):
             raise RuntimeError("PrivilegedShield.act before bind(env)")
         command, vel_b, lag_s, cons = unpack(self.env.expert_observation())
         return safe_command(proprio[:, 6:9].to(command), vel_b, cons, self.cfg, lag_s=lag_s)
+
+
+class PrivilegedPredictiveShield(PrivilegedShield):
+    """The predictive expert (reasan.experts.predictive) as a shield row of the benchmark."""
+
+    def __init__(self, batch: int, cfg: PredictiveExpertCfg | None = None):
+        super().__init__(batch)
+        self.predictive_cfg = cfg or PredictiveExpertCfg()
+        predictive.check_cfg(self.predictive_cfg)
+
+    def act(self, proprio: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
+        self.check_inputs((proprio, rays))
+        if self.env is None:
+            raise RuntimeError("PrivilegedPredictiveShield.act before bind(env)")
+        command, vel_b, lag_s, cons = unpack(self.env.expert_observation())
+        return predictive_command(proprio[:, 6:9].to(command), vel_b, cons, self.predictive_cfg, lag_s=lag_s)

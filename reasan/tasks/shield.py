@@ -115,7 +115,7 @@ class ShieldEnvCfg(RayTaskCfg):
     expert_obs: bool = False
     """Add the privileged observation groups "expert" and "expert_rays" (reasan.experts.teacher) for a distillation
     teacher."""
-    expert_obstacles: int = 8
+    expert_obstacles: int = 16
     """Nearest obstacles in the "expert" group."""
 
 
