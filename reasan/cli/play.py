@@ -218,12 +218,14 @@ def main(argv=None) -> None:
     p.add_argument("--modules", default=None, help="navigation scenarios: comma-separated systems: reasan "
                                                     "(nav+shield+loco, the default), rea (shield with the goal "
                                                     "direction as command), cbf (the barrier filter over the rays, no "
-                                                    "learning, instead of the shield), expert (the map expert on "
-                                                    "ground-truth guidance instead of the nav policy), expert-cbf (the map "
-                                                    "expert through the cbf filter), expert-direct (the "
-                                                    "map expert straight to loco, no shield), pass-through "
-                                                    "(goal direction to loco), end2end; shield benchmarks: rows rea, pass-through "
-                                                    "(the default pair), cbf, expert (privileged)")
+                                                    "learning, instead of the shield), predictive (the predictive "
+                                                    "filter over the rays, likewise), expert (the map expert on "
+                                                    "ground-truth guidance instead of the nav policy), expert-cbf, "
+                                                    "expert-predictive (the map expert through either filter), "
+                                                    "expert-direct (the map expert straight to loco, no shield), "
+                                                    "pass-through (goal direction to loco), end2end; shield benchmarks: "
+                                                    "rows rea, pass-through (the default pair), cbf, ray-predictive (no "
+                                                    "learning), expert, predictive (both privileged)")
     p.add_argument("--rays", default="gt", choices=("gt", "estimator"), help="navigation scenarios: ground-truth "
                                                                              "rays or the estimator on Mid-360 grids")
     p.add_argument("--onnx", action="store_true", help="navigation scenarios: one ONNX pipeline per world instead of "

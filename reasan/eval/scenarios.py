@@ -134,8 +134,10 @@ class ScenarioWorlds:
                 shield = system.shield
                 if system.label in NON_LEARNED_SHIELD:
                     from reasan.experts.ray_cbf import RayCbfShield
+                    from reasan.experts.ray_predictive import RayPredictiveShield
 
-                    shield = RayCbfShield.for_loco(n, system.loco)
+                    filters = {"cbf": RayCbfShield, "predictive": RayPredictiveShield}
+                    shield = filters[NON_LEARNED_SHIELD[system.label]].for_loco(n, system.loco)
                 self.body = ShieldedBody(self.inner, shield, n, loco_model=system.loco)
             if system.top == "nav":
                 self.nav = self._load_nav(system.nav, n)

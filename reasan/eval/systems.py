@@ -13,13 +13,15 @@ EPISODE_S = {"scasparse": 15.0, "scadense": 15.0, "maze": 30.0, "dymaze": 30.0, 
              "mesh": 40.0}
 REASAN, REA, PASS_THROUGH, END2END, CBF = "REASAN", "REA", "pass-through", "End2End", "CBF, no learning"
 EXPERT, EXPERT_DIRECT, EXPERT_CBF = "expert (map)", "expert (map, no shield)", "expert (map) + CBF"
+PREDICTIVE, EXPERT_PREDICTIVE = "predictive, no learning", "expert (map) + predictive"
 MODULE_NAMES = {"reasan": REASAN, "rea": REA, "pass-through": PASS_THROUGH, "passthrough": PASS_THROUGH,
-                "end2end": END2END, "cbf": CBF, "expert": EXPERT, "expert-direct": EXPERT_DIRECT,
-                "expert-cbf": EXPERT_CBF}
+                "end2end": END2END, "cbf": CBF, "predictive": PREDICTIVE, "expert": EXPERT,
+                "expert-direct": EXPERT_DIRECT, "expert-cbf": EXPERT_CBF, "expert-predictive": EXPERT_PREDICTIVE}
 """--modules names (case-insensitive) -> system labels."""
-VALID_MODULES = "reasan, rea, cbf, expert, expert-cbf, expert-direct, pass-through, end2end"
-NON_LEARNED_SHIELD = (CBF, EXPERT_CBF)
-"""Rows whose shield is the ray CBF (reasan.experts.ray_cbf) instead of a model file."""
+VALID_MODULES = "reasan, rea, cbf, predictive, expert, expert-cbf, expert-predictive, expert-direct, pass-through, end2end"
+NON_LEARNED_SHIELD = {CBF: "cbf", EXPERT_CBF: "cbf", PREDICTIVE: "predictive", EXPERT_PREDICTIVE: "predictive"}
+"""Rows whose shield is a filter over the rays instead of a model file -> which: the barrier filter
+(reasan.experts.ray_cbf) or the predictive one (reasan.experts.ray_predictive)."""
 RAY_SOURCES = ("gt", "estimator")
 STATIC_RAYS = ("auto", "bvh", "primitives")
 """How the rays meet static geometry: a BVH (reasan.raycast.bvh), the primitive kernels, or auto: the BVH for mesh
@@ -140,10 +142,10 @@ def make_systems(modules, models_dir: Path | None = None, loco=None, shield=None
         elif label in (REA, EXPERT):
             systems.append(System(label, "expert" if label == EXPERT else "goal", loco_path,
                                   require("shield", shield or models_dir / "shield", label, "--shield"), None, est))
-        elif label in (EXPERT_DIRECT, EXPERT_CBF):  # the map expert straight to the loco, or through the CBF
-            systems.append(System(label, "expert", loco_path, estimator=est if label == EXPERT_CBF else None))
-        else:  # pass-through, CBF: no learned module above the loco
-            systems.append(System(label, "goal", loco_path, estimator=est if label == CBF else None))
+        elif label in (EXPERT_DIRECT, EXPERT_CBF, EXPERT_PREDICTIVE):  # the map expert to the loco, or through a filter
+            systems.append(System(label, "expert", loco_path, estimator=est if label != EXPERT_DIRECT else None))
+        else:  # pass-through and the filters: no learned module above the loco
+            systems.append(System(label, "goal", loco_path, estimator=est if label != PASS_THROUGH else None))
     return systems
 
 

@@ -155,11 +155,14 @@ def predicted_clearance(held: torch.Tensor, steer: torch.Tensor, limits: torch.T
         cos, sin = torch.cos(heading), torch.sin(heading)
         pos = pos + dt * torch.stack([cos * vel[..., 0] - sin * vel[..., 1], sin * vel[..., 0] + cos * vel[..., 1]], -1)
         shift = cons.velocity_b * (k * dt)  # (N, M, 2)
-        rel = pos[:, :, None, :] - (nearest + shift)[:, None]  # (N, C, M, 2)
-        plane = (rel * normal[:, None]).sum(-1)
-        disc = (pos[:, :, None, :] - (centre + shift)[:, None]).norm(dim=-1) - cons.radius_m[:, None]
-        bound = (torch.maximum(plane, disc) if use_planes else disc) - margin[:, None]
-        bound = torch.where(torch.isfinite(cons.distance_m)[:, None], bound, torch.full_like(bound, 1e3))
+        at = centre + shift
+        # (N, C, M) with the components apart (no (N, C, M, 2) temporaries; sqrt of squares is faster than hypot)
+        dx, dy = pos[..., 0:1] - at[:, None, :, 0], pos[..., 1:2] - at[:, None, :, 1]
+        disc = (dx * dx).addcmul_(dy, dy).sqrt_() - cons.radius_m[:, None]
+        if use_planes:  # n . (pos - (nearest + shift)), as one batched product
+            plane = torch.bmm(pos, normal.transpose(1, 2)) - ((nearest + shift) * normal).sum(-1)[:, None, :]
+            disc = torch.maximum(plane, disc)
+        bound = disc - margin[:, None]  # an empty slot sits 1 km away
         out.append(bound.amin(dim=-1) if bound.shape[-1] else torch.full((n, c), 1e3, device=cands.device))
     return torch.stack(out, dim=-1)
 

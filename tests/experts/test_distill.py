@@ -90,6 +90,13 @@ def test_bad_expert_settings_are_one_line_errors(cli_error, tmp_path, override, 
     assert not (tmp_path / "r").exists()  # refused before any work
 
 
+def test_bad_predictive_settings_are_one_line_errors(cli_error, tmp_path):
+    line = cli_error(train_main, ["shield-distill", *ENVS, "--set", "agent.expert_name=ray-predictive", "--set",
+                                  "agent.predictive.dynamic_margin_m=0", "--run-dir", str(tmp_path / "r")])
+    assert "dynamic_margin_m=0.0 must be positive" in line
+    assert not (tmp_path / "r").exists()
+
+
 def test_ray_cbf_teacher_labels_from_the_students_rays_without_their_noise(tmp_path):
     from reasan.experts.ray_cbf import RayCbfShield
 
@@ -111,3 +118,28 @@ def test_ray_cbf_teacher_labels_from_the_students_rays_without_their_noise(tmp_p
     dones[0] = True
     teacher.reset(dones)
     assert torch.isnan(teacher.shield.previous_points_b[0]).all() and torch.isfinite(teacher.shield.previous_points_b[1:]).any()
+
+
+@pytest.mark.parametrize("expert", ["predictive", "ray-predictive"])
+def test_predictive_teachers_label_like_their_benchmark_rows(tmp_path, expert):
+    from reasan.experts.predictive import predictive_command
+    from reasan.experts.ray_predictive import RayPredictiveCfg, RayPredictiveShield
+
+    task = get_task("shield-distill")
+    env_cfg, agent = task.env_cfg(), task.agent_cfg()
+    env_cfg.num_envs, agent.expert_name = 8, expert
+    agent.predictive.horizon_s = 1.2
+    env = task.make_env(env_cfg)
+    trainer = Trainer(task, env_cfg, agent, env, tmp_path, device="cpu")
+    teacher, obs = trainer.alg.teacher, env.get_observations()
+    assert teacher.cfg.horizon_s == 1.2  # agent.predictive, not agent.expert, configures it
+    reference = RayPredictiveShield(8, RayPredictiveCfg(predictive=teacher.cfg)) if expert == "ray-predictive" else None
+    for _ in range(5):
+        label = teacher(obs)
+        if reference is None:
+            command, vel_b, lag_s, cons = unpack(obs[EXPERT_GROUP])
+            want = predictive_command(command, vel_b, cons, teacher.cfg, lag_s=lag_s)
+        else:
+            want = reference.act(obs["proprio"], obs[CLEAN_RAYS_GROUP])
+        assert torch.allclose(label, want)
+        obs, _, dones, _ = env.step(label)

@@ -10,7 +10,7 @@ from reasan.cli.export import main as export_main
 from reasan.cli.train import main as train_main
 from reasan.errors import ReasanError
 from reasan.eval.scenarios import run_scenario
-from reasan.eval.systems import EXPERT, EXPERT_CBF, EXPERT_DIRECT, ScenarioCfg, make_systems
+from reasan.eval.systems import EXPERT, EXPERT_CBF, EXPERT_DIRECT, EXPERT_PREDICTIVE, ScenarioCfg, make_systems
 from reasan.experts.guidance import GuidanceExpertCfg
 from reasan.experts.nav_expert import GuidanceExpertModel, unpack
 from reasan.paths import MODELS_DIR
@@ -72,12 +72,12 @@ def test_nav_distill_resumes_in_nav_and_exports(shield, tmp_path, capsys):
 @pytest.mark.skipif(not all(p.is_file() for p in SHIPPED), reason="needs the shipped loco and shield models")
 def test_expert_systems_run_a_short_episode_towards_the_goal():
     cfg = ScenarioCfg(scenario="scasparse", episodes=2, episode_s=3.0, domain_rand=False)
-    systems = make_systems(["expert", "expert-direct", "expert-cbf"])
-    assert [s.label for s in systems] == [EXPERT, EXPERT_DIRECT, EXPERT_CBF]
+    systems = make_systems(["expert", "expert-direct", "expert-cbf", "expert-predictive"])
+    assert [s.label for s in systems] == [EXPERT, EXPERT_DIRECT, EXPERT_CBF, EXPERT_PREDICTIVE]
     assert all(s.top == "expert" and s.nav is None for s in systems)
-    assert systems[0].shield is not None and systems[1].shield is None and systems[2].shield is None
+    assert systems[0].shield is not None and all(s.shield is None for s in systems[1:])
     result = run_scenario(cfg, systems)
-    for label in (EXPERT, EXPERT_DIRECT, EXPERT_CBF):
+    for label in (EXPERT, EXPERT_DIRECT, EXPERT_CBF, EXPERT_PREDICTIVE):
         trace = result["traces"][label].arrays()
         start, end = trace["xy"][[0, -1]], trace["goal"][0]
         assert ((end[None] - start) ** 2).sum(-1).argmin() == 1  # it came closer to the goal
