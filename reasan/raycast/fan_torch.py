@@ -48,11 +48,12 @@ def _ray_window(offset_x, offset_y, radius_m, yaw_rad, num_rays: int) -> tuple[t
     return first, torch.where(everywhere, torch.full_like(count, num_rays), count)
 
 
-def _cylinder_hits(dx, dy, px, py, c) -> torch.Tensor:
-    """Entry distance (P,) along rays dx, dy into circles (the exit when the ray starts inside), _BIG on a miss;
-    px, py: ray start minus centre, c = |p|^2 - radius^2."""
+def _cylinder_hits(dx, dy, px, py, r2) -> torch.Tensor:
+    """Entry distance (P,) along unit rays dx, dy into circles (the exit when the ray starts inside), _BIG on a
+    miss; px, py: ray start minus centre, r2 = radius^2."""
     b = px * dx + py * dy  # |p + t d|^2 = r^2
-    disc = b * b - c
+    perp = px * dy - py * dx
+    disc = r2 - perp * perp  # = b^2 - (|p|^2 - r^2), without cancelling two large squares
     root = torch.sqrt(disc.clamp(min=0.0))
     t_in, t_out = -b - root, -b + root
     t = torch.where(t_in >= 0.0, t_in, t_out)
@@ -95,7 +96,7 @@ def _pair_hits(base_pos_w, yaw_rad, kind, center_xy_m, half_extent_m, obstacle_y
     t_box = _box_hits(take(dir_x, box_rays), take(dir_y, box_rays), take(cs, box_ids), take(sn, box_ids),
                       take(-hx - lx, box_ids), take(hx - lx, box_ids), take(-hy - ly, box_ids), take(hy - ly, box_ids))
     t_cyl = _cylinder_hits(take(dir_x, cyl_rays), take(dir_y, cyl_rays), take(px, cyl_ids), take(py, cyl_ids),
-                           take(px * px + py * py - hx * hx, cyl_ids))
+                           take(hx * hx, cyl_ids))
     return torch.cat([box_ids, cyl_ids]), torch.cat([box_rays, cyl_rays]), torch.cat([t_box, t_cyl])
 
 

@@ -69,8 +69,8 @@ if wp is not None:
                 return -1.0
         else:
             b = fx * d[0] + fy * d[1]
-            cc = fx * fx + fy * fy - r * r
-            disc = b * b - a * cc
+            perp = fx * d[1] - fy * d[0]
+            disc = a * r * r - perp * perp  # = b^2 - a (|f|^2 - r^2), without cancelling two large squares
             if disc < 0.0:
                 return -1.0
             sq = wp.sqrt(disc)

@@ -51,7 +51,7 @@ def _dense_reference(pos, yaw, kind, center, half, obst_yaw, height, vel):
     cs, sn = torch.cos(o(obst_yaw)), torch.sin(o(obst_yaw))
     lx, ly = cs * px + sn * py, -sn * px + cs * py
     t = torch.where(o(kind.long()) == 1, fan_torch._box_hits(dx, dy, cs, sn, -hx - lx, hx - lx, -hy - ly, hy - ly),
-                    fan_torch._cylinder_hits(dx, dy, px, py, px * px + py * py - hx * hx))
+                    fan_torch._cylinder_hits(dx, dy, px, py, hx * hx))
     t = torch.where(o(kind.long()) >= 0, t, 1e30)
     heights = torch.tensor(LAYER_HEIGHTS_M)
     z = pos[:, 2, None] + heights
