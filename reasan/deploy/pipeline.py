@@ -298,7 +298,9 @@ class Pipeline:
         self._sha = {m: sha256_file(self.paths[m]) for m in self.policies}
         hashes = {}
         for module, sha in self._sha.items():
-            shas = {sha, self.policies[module].metadata.get("quantized_from_sha256")}  # an int8 copy stands for its float graph
+            meta = self.policies[module].metadata
+            # an int8 copy stands for its float graph, an export for the checkpoint it came from
+            shas = {sha, meta.get("quantized_from_sha256"), meta.get("checkpoint_sha256")}
             sibling = self.paths[module].with_name("policy.pt")
             if sibling.is_file():  # a module trained against the exported weights records policy.pt's hash
                 shas.add(sha256_file(sibling))

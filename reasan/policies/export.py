@@ -13,7 +13,7 @@ import onnx
 import onnxruntime as ort
 import torch
 
-from reasan.artifacts import METADATA_KEY
+from reasan.artifacts import METADATA_KEY, sha256_file
 from reasan.deploy.metadata import ROBOT_METADATA
 from reasan.deploy.model_folder import check_replaceable, publish, staging_folder
 from reasan.interface import STATE_INPUTS
@@ -91,6 +91,7 @@ def export_run(run: Path, out_dir: Path, force: bool = False) -> dict:
         "total_env_steps": int(infos.get("total_env_steps", 0)), "train_seconds": float(infos.get("train_seconds", 0.0)),
         "obs_dim": obs_dim, "num_actions": int(infos["num_actions"]),
         "rnn_hidden_dim": int(infos["agent_cfg"]["model"]["rnn_hidden_dim"]),
+        "checkpoint_sha256": sha256_file(ckpt_path),  # an upper module trained against the run's checkpoint matches
         **family_metadata,
     }
     staged = staging_folder(out_dir)

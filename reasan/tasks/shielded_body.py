@@ -83,6 +83,8 @@ def shield_loco_mismatch(shield_model, loco_model) -> str | None:
     ours = module_fingerprint(loco)
     folder = loco if loco.is_dir() else loco.parent
     shas = {ours.get("sha256")} | {sha256_file(folder / n) for n in ("policy.onnx", "policy.pt") if (folder / n).is_file()}
+    if (folder / "export.json").is_file():  # the checkpoint the export came from stands for it
+        shas.add(json.loads((folder / "export.json").read_text()).get("checkpoint_sha256"))
     shas.discard(None)
     if rec.get("sha256") is not None:
         if rec["sha256"] in shas:

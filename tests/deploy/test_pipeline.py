@@ -378,3 +378,23 @@ def test_a_metadata_field_the_contract_needs_is_named(stack, tmp_path):
         Pipeline(loco=_without(loco, tmp_path / "a" / "policy.onnx", "action_smoothing"))
     with pytest.raises(ReasanError, match="its metadata lacks 'family'"):
         Pipeline(loco=_without(loco, tmp_path / "b" / "policy.onnx", "family"))
+
+
+def test_a_module_trained_against_a_checkpoint_matches_the_checkpoints_export(stack, tiny_policy, tmp_path):
+    import shutil
+
+    models = tmp_path / "models"
+    shutil.copytree(stack["models"], models)
+    # a nav trained against the shield's run checkpoint, not its export
+    nav = tiny_policy(tmp_path / "runs/nav/model_3.pt", "nav", {"shield_model": str(stack["ckpts"]["shield"]),
+                                                                "loco_model": str(models / "loco")},
+                      seed=3, iteration=3, weight_noise=0.3)
+    export_run(nav, models / "nav", force=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the shield's export records the checkpoint: no lineage warning
+        Pipeline.from_models_dir(models, modules=("nav", "shield", "loco"), precision="float")
+    other = tiny_policy(tmp_path / "runs/other/model_3.pt", "shield", {"loco_model": str(models / "loco")}, seed=9,
+                        iteration=3, weight_noise=0.3)
+    export_run(other, models / "shield", force=True)
+    with pytest.warns(PipelineWarning, match="the pair is untested"):
+        Pipeline.from_models_dir(models, modules=("nav", "shield", "loco"), precision="float")
