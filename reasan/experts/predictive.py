@@ -38,7 +38,7 @@ class PredictiveExpertCfg:
     lateral_m_s: tuple[float, ...] = (-1.3, -0.65, 0.0, 0.65, 1.3)
     """The candidate grid (clipped into the walkable box of reasan.experts.safety.walkable_limits)."""
     input_scales: tuple[float, ...] = (1.0, 0.66, 0.33)
-    """The input command itself and slowed copies of it (a navigator's intent kept where it is safe)."""
+    """The input command itself (first) and slowed copies of it (a navigator's intent kept where it is safe)."""
     comfort_m: float = 0.3
     """Clear candidates whose least clearance is below this pay comfort_weight per metre short of it: room to
     dodge the next chaser is worth some of the input (0 = the nearest clear candidate)."""
@@ -53,6 +53,9 @@ class PredictiveExpertCfg:
     """A steering candidate's yaw rate per radian of the velocity's bearing in the body frame, 1/s."""
     steer_for_moving_within_m: float = 2.0
     """Steering candidates only while a moving obstacle is this near (static ones never take over the yaw)."""
+    continuity_weight: float = 0.5
+    """Where the input must change: cost of a candidate's distance from the previous output, (m/s)^2 per (m/s)^2,
+    so that a dodge keeps its side from step to step (and a student's imitation sees one side, not their mean)."""
     yaw_weight: float = 0.1
     """Cost of a yaw-rate change, (m/s)^2 per (rad/s)^2, beside the planar change."""
     box: SafetyExpertCfg = field(default_factory=SafetyExpertCfg)
@@ -67,6 +70,8 @@ def check_cfg(cfg: PredictiveExpertCfg) -> None:
                               f"(e.g. --set agent.expert.{name}=0.1)")
     if cfg.step_s > cfg.horizon_s:
         raise ReasanError(f"predictive expert: step_s={cfg.step_s} exceeds horizon_s={cfg.horizon_s}")
+    if not cfg.input_scales or cfg.input_scales[0] != 1.0:
+        raise ReasanError(f"predictive expert: input_scales={cfg.input_scales} must start with 1.0 (the input itself)")
     if not cfg.forward_m_s or not cfg.lateral_m_s:
         raise ReasanError("predictive expert: forward_m_s and lateral_m_s need at least one value each")
 
@@ -168,10 +173,12 @@ def predicted_clearance(held: torch.Tensor, steer: torch.Tensor, limits: torch.T
 
 
 def predictive_command(command: torch.Tensor, vel_now_b: torch.Tensor, cons: Constraints, cfg: PredictiveExpertCfg,
-                       lag_s: torch.Tensor | float | None = None, use_planes: bool = True) -> torch.Tensor:
+                       lag_s: torch.Tensor | float | None = None, use_planes: bool = True,
+                       previous: torch.Tensor | None = None) -> torch.Tensor:
     """(N, 3) the safe command for ``command`` (N, 3) = (v_x, v_y, w_z) (module docstring), given the robot's
     velocity ``vel_now_b`` (N, 3) in its yaw frame, the obstacle constraints and each robot's planar response
-    time constant ``lag_s`` (N,) or one for all (default cfg.lag_s)."""
+    time constant ``lag_s`` (N,) or one for all (default cfg.lag_s); ``previous`` (N, 3) the last output, if known
+    (continuity_weight)."""
     n = command.shape[0]
     lag = torch.as_tensor(cfg.lag_s if lag_s is None else lag_s, dtype=command.dtype, device=command.device).expand(n)
     limits = limits_with_yaw(cons, cfg)
@@ -184,6 +191,8 @@ def predictive_command(command: torch.Tensor, vel_now_b: torch.Tensor, cons: Con
     deviation = (cands[..., :2] - command[:, None, :2]).square().sum(-1)
     deviation = deviation + cfg.comfort_weight * (cfg.comfort_m - clearance.amin(-1)).clamp(min=0.0)
     deviation = deviation + cfg.yaw_weight * (cands[..., 2] - command[:, None, 2]).square()
+    if previous is not None and cfg.continuity_weight > 0.0:  # not for the input itself: it stays where it is clear
+        deviation[:, 1:] += cfg.continuity_weight * (cands[:, 1:, :2] - previous[:, None, :2]).square().sum(-1)
     cost = torch.where(clear, deviation, 1e6 * (1.0 + intrusion) + deviation)
     chaser_near = (cons.dynamic & (cons.distance_m < cfg.steer_for_moving_within_m)).any(dim=1)
     cost[:, held.shape[1]:] = torch.where(chaser_near[:, None], cost[:, held.shape[1]:], math.inf)

@@ -75,4 +75,4 @@ class RayPredictiveShield(RayCbfShield):
         sectors = self.constraints(rays_m, proprio[:, YAW_RATE] / YAW_RATE_SCALE)
         vel_b = torch.cat([self.velocity_b, proprio[:, YAW_RATE:YAW_RATE + 1] / YAW_RATE_SCALE], dim=1)
         return predictive_command(proprio[:, COMMAND], vel_b, self.point_constraints(rays_m, sectors), cfg,
-                                  lag_s=cfg.lag_s, use_planes=False)
+                                  lag_s=cfg.lag_s, use_planes=False, previous=proprio[:, PREVIOUS_OUTPUT])

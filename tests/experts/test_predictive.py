@@ -60,6 +60,15 @@ def test_a_squeeze_with_no_clear_command_takes_the_least_intrusion():
     assert abs(out[0, 0].item()) >= 0.99 and abs(out[0, 1].item()) < 0.7
 
 
+def test_a_dodge_keeps_the_side_of_the_previous_output():
+    # a chaser head-on: left and right are equally good, the previous output decides
+    chaser = obstacles((1.2, (-1.0, 0.0), (-1.5, 0.0), True, 0.3))
+    command = torch.tensor([[1.0, 0.0, 0.0]])
+    for side in (1.0, -1.0):
+        out = predictive_command(command, torch.zeros(1, 3), chaser, CFG, previous=torch.tensor([[0.0, side, 0.0]]))
+        assert out[0, 1].item() * side > 0.5
+
+
 def test_steering_turns_the_body_only_for_a_chaser():
     n = 1
     limits = limits_with_yaw(FREE, CFG)
@@ -84,6 +93,8 @@ def test_bad_settings_are_one_line_errors():
         check_cfg(PredictiveExpertCfg(dynamic_margin_m=-0.1))
     with pytest.raises(ReasanError, match="step_s"):
         check_cfg(PredictiveExpertCfg(step_s=2.0))
+    with pytest.raises(ReasanError, match="input_scales"):
+        check_cfg(PredictiveExpertCfg(input_scales=(0.5,)))
     with pytest.raises(ReasanError, match="dynamic_margin_m"):
         RayPredictiveShield(1, RayPredictiveCfg(predictive=PredictiveExpertCfg(dynamic_margin_m=0.0)))
 
