@@ -155,7 +155,8 @@ class RayPredictiveExpertModel(ExpertTeacher):
 
 
 class PrivilegedShield(Policy):
-    """The expert as a shield row of the benchmark: reads its env's ground truth (``bind(env)`` per scenario)."""
+    """The barrier expert as a shield row of the benchmark: reads its env's ground truth (``bind(env)`` per
+    scenario); ``solve(command, vel_b, constraints, lag_s)`` is where a subclass puts another expert."""
 
     family = "shield"
     num_actions = 3
@@ -176,12 +177,15 @@ class PrivilegedShield(Policy):
     def reset(self, mask=None) -> None:
         """Stateless."""
 
+    def solve(self, command: torch.Tensor, vel_b: torch.Tensor, cons: Constraints, lag_s: torch.Tensor) -> torch.Tensor:
+        return safe_command(command, vel_b, cons, self.cfg, lag_s=lag_s)
+
     def act(self, proprio: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
         self.check_inputs((proprio, rays))
         if self.env is None:
-            raise RuntimeError("PrivilegedShield.act before bind(env)")
+            raise RuntimeError(f"{type(self).__name__}.act before bind(env)")
         command, vel_b, lag_s, cons = unpack(self.env.expert_observation())
-        return safe_command(proprio[:, 6:9].to(command), vel_b, cons, self.cfg, lag_s=lag_s)
+        return self.solve(proprio[:, 6:9].to(command), vel_b, cons, lag_s)
 
 
 class PrivilegedPredictiveShield(PrivilegedShield):
@@ -192,9 +196,5 @@ class PrivilegedPredictiveShield(PrivilegedShield):
         self.predictive_cfg = cfg or PredictiveExpertCfg()
         predictive.check_cfg(self.predictive_cfg)
 
-    def act(self, proprio: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
-        self.check_inputs((proprio, rays))
-        if self.env is None:
-            raise RuntimeError("PrivilegedPredictiveShield.act before bind(env)")
-        command, vel_b, lag_s, cons = unpack(self.env.expert_observation())
-        return predictive_command(proprio[:, 6:9].to(command), vel_b, cons, self.predictive_cfg, lag_s=lag_s)
+    def solve(self, command: torch.Tensor, vel_b: torch.Tensor, cons: Constraints, lag_s: torch.Tensor) -> torch.Tensor:
+        return predictive_command(command, vel_b, cons, self.predictive_cfg, lag_s=lag_s)

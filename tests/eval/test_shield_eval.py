@@ -163,3 +163,11 @@ def test_play_shield_errors(tmp_path, capsys, monkeypatch, cli_error):
 def test_load_shield_rejects_other_families(tmp_path):
     with pytest.raises(ReasanError, match="is a 'loco' model; the shield benchmark needs a 'shield' model"):
         load_shield(LOCO / "policy.onnx", batch=1)
+
+
+def test_the_filter_rows_dodge_the_herding_chaser():
+    rows = shield_eval.make_rows(["cbf", "ray-predictive", "expert", "predictive"], N, None, LOCO)
+    assert list(rows) == [shield_eval.CBF, shield_eval.RAY_PREDICTIVE, shield_eval.EXPERT, shield_eval.PREDICTIVE]
+    for label, policy in rows.items():
+        m = run_scenario("herding", policy, bench(), seed=0)
+        assert m["collision_free_percent"] >= 75.0, label  # pass-through: 0 % (test_herding)
