@@ -1,13 +1,16 @@
 """Predictive safety expert: the command nearest to the input whose predicted path stays clear of every obstacle.
 
-A sampling filter over the same privileged constraints as the barrier expert (reasan.experts.safety.Constraints).
-Each candidate command (the input, the input slowed, and a grid over the walkable box, all with the input's yaw
-rate) is held over a short horizon: the robot's velocity follows it with the loco's first-order lag and its heading
-turns with the yaw rate, while each obstacle keeps its velocity. An obstacle's distance is bounded from below by
-its tangent line at the nearest point and by its bounding disc (both move rigidly with it), so a clear prediction
-is clear of the real footprint. The input wins when it stays clear, else the clear candidate nearest to it, else the
-one with the least integrated intrusion. Where the barrier filter weighs each obstacle's approach only at this
-instant, the prediction sees two chasers closing from two sides and a corner the lag will carry the robot into.
+A sampling filter over the same constraints as the barrier expert (reasan.experts.safety.Constraints). Each
+candidate is followed over a short horizon: commands held in the body frame (the input, the input slowed, a grid
+over the walkable box, all with the input's yaw rate) and, while a chaser is near, runs towards fixed headings that
+turn the body to run forward (the loco is fastest forward). The robot's velocity follows the candidate with the
+loco's first-order lag and its heading turns with the yaw rate, while each obstacle keeps its velocity. An
+obstacle's distance is bounded from below by its tangent line at the nearest point and by its bounding disc (both
+move rigidly with it), so a clear prediction is clear of the real footprint. The input wins when it stays clear
+with room to spare, else the clear candidate nearest to it (and to the previous output, so that a dodge keeps its
+side), else the one with the least integrated intrusion. Where the barrier filter weighs each obstacle's approach
+only at this instant, the prediction sees two chasers closing from two sides and a corner the lag will carry the
+robot into.
 """
 
 from __future__ import annotations
@@ -67,13 +70,16 @@ def check_cfg(cfg: PredictiveExpertCfg) -> None:
     for name in ("horizon_s", "step_s", "lag_s", "yaw_lag_s", "static_margin_m", "dynamic_margin_m"):
         if not getattr(cfg, name) > 0.0:
             raise ReasanError(f"predictive expert: {name}={getattr(cfg, name)} must be positive "
-                              f"(e.g. --set agent.expert.{name}=0.1)")
+                              f"(e.g. --set agent.predictive.{name}=0.1)")
     if cfg.step_s > cfg.horizon_s:
         raise ReasanError(f"predictive expert: step_s={cfg.step_s} exceeds horizon_s={cfg.horizon_s}")
     if not cfg.input_scales or cfg.input_scales[0] != 1.0:
         raise ReasanError(f"predictive expert: input_scales={cfg.input_scales} must start with 1.0 (the input itself)")
     if not cfg.forward_m_s or not cfg.lateral_m_s:
         raise ReasanError("predictive expert: forward_m_s and lateral_m_s need at least one value each")
+    for name in ("num_directions", "comfort_m", "comfort_weight", "continuity_weight", "yaw_weight", "turn_gain"):
+        if getattr(cfg, name) < 0:
+            raise ReasanError(f"predictive expert: {name}={getattr(cfg, name)} must not be negative")
 
 
 def _clip_box(xy: torch.Tensor, limits: torch.Tensor) -> torch.Tensor:
