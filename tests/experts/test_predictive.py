@@ -13,7 +13,7 @@ from reasan.experts.ray_predictive import RayPredictiveCfg, RayPredictiveShield
 from reasan.experts.safety import Constraints
 from reasan.interface import NUM_RAYS
 
-from tests.experts.test_ray_cbf import corridor_fan, fan_with_wall_at, proprio
+from test_ray_cbf import corridor_fan, fan_with_wall_at, proprio  # pytest puts tests/experts on sys.path
 
 
 def obstacles(*items) -> Constraints:
