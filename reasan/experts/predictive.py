@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import torch
 
 from reasan.errors import ReasanError
-from reasan.experts.safety import Constraints, SafetyExpertCfg, walkable_limits
+from reasan.experts.safety import Constraints, SafetyExpertCfg, farness, walkable_limits
 
 _CLEAR_TOL_M = 1e-4
 
@@ -124,26 +124,22 @@ def steer_command(velocity: torch.Tensor, heading: torch.Tensor, limits: torch.T
 
 def limits_with_yaw(cons: Constraints, cfg: PredictiveExpertCfg) -> torch.Tensor:
     """(N, 4) forward, backward, lateral m/s (reasan.experts.safety.walkable_limits) and the |w_z| limit, rad/s."""
-    box = walkable_limits(cons, cfg.box)
-    nearest = torch.nan_to_num(cons.distance_m.amin(dim=1), posinf=1e3) if cons.distance_m.shape[1] else \
-        torch.full(box.shape[:1], 1e3, device=box.device)
-    lo, hi = cfg.box.near_within_m
-    far = ((nearest - lo) / max(hi - lo, 1e-6)).clamp(0.0, 1.0)
     full = cfg.box.max_yaw_rate_rad_s
     near = min(cfg.near_yaw_rate_rad_s, full)
-    return torch.cat([box, (near + far * (full - near))[:, None]], dim=1)
+    yaw = near + farness(cons, cfg.box) * (full - near)
+    return torch.cat([walkable_limits(cons, cfg.box), yaw[:, None]], dim=1)
 
 
 def predicted_clearance(held: torch.Tensor, steer: torch.Tensor, limits: torch.Tensor, vel_now_b: torch.Tensor,
                         cons: Constraints, lag_s: torch.Tensor, cfg: PredictiveExpertCfg,
-                        use_planes: bool = True) -> torch.Tensor:
-    """(N, H + S, T) the robot's clearance, m (distance lower bound minus radius and margin), at each of the T steps
+                        use_planes: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+    """The candidates' commands now (N, H + S, 3) and (N, H + S, T) the robot's clearance, m (distance lower bound minus radius and margin), at each of the T steps
     of the horizon: under each held command ``held`` (N, H, 3), then under each steering velocity ``steer`` (N, S, 2)
     (steer_command at every step); limits (N, 4) the box, vel_now_b (N, 3), lag_s (N,). ``use_planes`` False: the
     obstacles are points (ray hits), whose tangent lines bound nothing."""
     n, h = held.shape[:2]
-    cands = torch.cat([held, steer_command(steer, torch.zeros(steer.shape[:2], device=steer.device), limits, cfg)], 1)
-    c = cands.shape[1]
+    first = torch.cat([held, steer_command(steer, torch.zeros(steer.shape[:2], device=steer.device), limits, cfg)], 1)
+    cands, c = first, first.shape[1]
     steps = int(round(cfg.horizon_s / cfg.step_s))
     dt = cfg.step_s
     keep_xy = torch.exp(-dt / lag_s.clamp(min=1e-3))[:, None, None]  # (N, 1, 1)
@@ -175,7 +171,7 @@ def predicted_clearance(held: torch.Tensor, steer: torch.Tensor, limits: torch.T
             disc = torch.maximum(plane, disc)
         bound = disc - margin[:, None]  # an empty slot sits 1 km away
         out.append(bound.amin(dim=-1) if bound.shape[-1] else torch.full((n, c), 1e3, device=cands.device))
-    return torch.stack(out, dim=-1)
+    return first, torch.stack(out, dim=-1)
 
 
 def predictive_command(command: torch.Tensor, vel_now_b: torch.Tensor, cons: Constraints, cfg: PredictiveExpertCfg,
@@ -190,8 +186,7 @@ def predictive_command(command: torch.Tensor, vel_now_b: torch.Tensor, cons: Con
     limits = limits_with_yaw(cons, cfg)
     held = held_candidates(command, limits, cfg)
     steer = steering_velocities(n, cfg, command.device, command.dtype)
-    cands = torch.cat([held, steer_command(steer, torch.zeros(steer.shape[:2], device=steer.device), limits, cfg)], 1)
-    clearance = predicted_clearance(held, steer, limits, vel_now_b, cons, lag, cfg, use_planes)  # (N, C, T)
+    cands, clearance = predicted_clearance(held, steer, limits, vel_now_b, cons, lag, cfg, use_planes)  # (N, C, T)
     intrusion = (-clearance).clamp(min=0.0).sum(-1) * cfg.step_s  # (N, C) m*s
     clear = intrusion <= _CLEAR_TOL_M
     deviation = (cands[..., :2] - command[:, None, :2]).square().sum(-1)

@@ -150,10 +150,17 @@ class RayCbfShield(Policy):
         return Constraints(normal_b=-along, distance_m=distance, velocity_b=speed[..., None] * along, dynamic=moving,
                            radius_m=torch.zeros_like(distance))
 
-    def act(self, proprio: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
+    def sense(self, proprio: torch.Tensor, rays: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, Constraints]:
+        """One step of the shield's inputs (B, 12), (B, 180) / 3 m on this filter's device: proprio, the rays in m
+        and the sectors' constraints; updates the velocity estimate (previous outputs through the loco's lag) and
+        the range-rate filter."""
         self.check_inputs((proprio, rays))
         proprio, rays = proprio.to(self.device), rays.to(self.device)
         lag = self.cfg.expert.lag_s
         self.velocity_b += min(go2.POLICY_DT_S / lag, 1.0) * (proprio[:, PREVIOUS_OUTPUT][:, :2] - self.velocity_b)
-        cons = self.constraints(rays * RAY_CLIP_M, proprio[:, YAW_RATE] / YAW_RATE_SCALE)
+        rays_m = rays * RAY_CLIP_M
+        return proprio, rays_m, self.constraints(rays_m, proprio[:, YAW_RATE] / YAW_RATE_SCALE)
+
+    def act(self, proprio: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
+        proprio, _, cons = self.sense(proprio, rays)
         return safe_command(proprio[:, COMMAND], self.velocity_b, cons, self.cfg.expert)

@@ -19,7 +19,6 @@ from reasan.experts.ray_cbf import COMMAND, PREVIOUS_OUTPUT, YAW_RATE, YAW_RATE_
 from reasan.experts.safety import Constraints
 from reasan.errors import ReasanError
 from reasan.interface import NUM_RAYS, RAY_CLIP_M
-from reasan.robots.go2 import go2
 
 
 @dataclass
@@ -39,15 +38,16 @@ class RayPredictiveShield(RayCbfShield):
         check_cfg(self.predictive_cfg.predictive)
         if self.predictive_cfg.points < 1 or NUM_RAYS % self.predictive_cfg.points:
             raise ReasanError(f"ray predictive: points={self.predictive_cfg.points} must divide the {NUM_RAYS} rays")
-        super().__init__(batch, self.predictive_cfg.rays, device)
+        rays = self.predictive_cfg.rays  # its velocity estimate follows the predictive filter's lag
+        lag = self.predictive_cfg.predictive.lag_s
+        super().__init__(batch, dataclasses.replace(rays, expert=dataclasses.replace(rays.expert, lag_s=lag)), device)
 
     @staticmethod
     def for_loco(batch: int, loco_model, cfg: RayPredictiveCfg | None = None, device="cpu") -> "RayPredictiveShield":
         """A filter that knows the lag of the loco at ``loco_model`` (its response.json, where it has one)."""
         cfg = cfg or RayPredictiveCfg()
         lag = RayCbfShield.for_loco(1, loco_model, cfg.rays).cfg.expert.lag_s
-        cfg = dataclasses.replace(cfg, predictive=dataclasses.replace(cfg.predictive, lag_s=lag),
-                                  rays=dataclasses.replace(cfg.rays, expert=dataclasses.replace(cfg.rays.expert, lag_s=lag)))
+        cfg = dataclasses.replace(cfg, predictive=dataclasses.replace(cfg.predictive, lag_s=lag))
         return RayPredictiveShield(batch, cfg, device)
 
     def point_constraints(self, rays_m: torch.Tensor, sectors: Constraints) -> Constraints:
@@ -67,12 +67,8 @@ class RayPredictiveShield(RayCbfShield):
                            radius_m=torch.zeros_like(rays_m))
 
     def act(self, proprio: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
-        self.check_inputs((proprio, rays))
-        proprio, rays = proprio.to(self.device), rays.to(self.device)
+        proprio, rays_m, sectors = self.sense(proprio, rays)
         cfg = self.predictive_cfg.predictive
-        self.velocity_b += min(go2.POLICY_DT_S / cfg.lag_s, 1.0) * (proprio[:, PREVIOUS_OUTPUT][:, :2] - self.velocity_b)
-        rays_m = rays * RAY_CLIP_M
-        sectors = self.constraints(rays_m, proprio[:, YAW_RATE] / YAW_RATE_SCALE)
         vel_b = torch.cat([self.velocity_b, proprio[:, YAW_RATE:YAW_RATE + 1] / YAW_RATE_SCALE], dim=1)
         return predictive_command(proprio[:, COMMAND], vel_b, self.point_constraints(rays_m, sectors), cfg,
                                   lag_s=cfg.lag_s, use_planes=False, previous=proprio[:, PREVIOUS_OUTPUT])

@@ -229,12 +229,18 @@ def velocity_obstacle_lines(cons: Constraints, vel_now_b: torch.Tensor, cfg: Saf
     return normal, vel_now_b[:, None, :] + u_vec
 
 
-def walkable_limits(cons: Constraints, cfg: SafetyExpertCfg) -> torch.Tensor:
-    """(N, 3) the box of commands (forward, backward, lateral m/s) per world: the near limits within
-    near_within_m[0] of an obstacle, the full ones beyond near_within_m[1], linear between (no jump to imitate)."""
+def farness(cons: Constraints, cfg: SafetyExpertCfg) -> torch.Tensor:
+    """(N,) 0 within near_within_m[0] of the nearest obstacle, 1 beyond near_within_m[1], linear between: where
+    each world's limits stand between their near and full values (no jump to imitate)."""
     nearest = cons.distance_m.amin(dim=1) if cons.distance_m.shape[1] else torch.full(cons.distance_m.shape[:1], math.inf)
     lo, hi = cfg.near_within_m
-    far = ((torch.nan_to_num(nearest, posinf=1e3) - lo) / max(hi - lo, 1e-6)).clamp(0.0, 1.0)
+    return ((torch.nan_to_num(nearest, posinf=1e3) - lo) / max(hi - lo, 1e-6)).clamp(0.0, 1.0)
+
+
+def walkable_limits(cons: Constraints, cfg: SafetyExpertCfg) -> torch.Tensor:
+    """(N, 3) the box of commands (forward, backward, lateral m/s) per world: the near limits within
+    near_within_m[0] of an obstacle, the full ones beyond near_within_m[1], linear between (farness)."""
+    far = farness(cons, cfg)
     backward = cfg.near_max_backward_m_s + far * (cfg.max_backward_m_s - cfg.near_max_backward_m_s)
     lateral = cfg.near_max_lateral_m_s + far * (cfg.max_lateral_m_s - cfg.near_max_lateral_m_s)
     return torch.stack([torch.full_like(far, cfg.max_forward_m_s), backward, lateral], dim=1)

@@ -89,26 +89,18 @@ class SafetyExpertModel(ExpertTeacher):
         return safe_command(command, vel_b, cons, self.cfg, lag_s=lag_s)
 
 
-class RayCbfExpertModel(ExpertTeacher):
-    """The barrier filter over the rays (reasan.experts.ray_cbf) as teacher: it reads what the student reads, the
-    shield's proprio group and its rays, but those without the training noise (``CLEAN_RAYS_GROUP``: range rates of
-    noisy rays would make every hit a fast mover), so every label is nearly a function of the student's own
-    observations. Stateful: rsl-rl resets it where episodes end. Its sectors give the constraints (num_constraints
-    is ignored)."""
+class RayFilterTeacher(ExpertTeacher):
+    """Base of the teachers that are shields over the rays: they read what the student reads, the shield's proprio
+    group and its rays, but those without the training noise (``CLEAN_RAYS_GROUP``: range rates of noisy rays would
+    make every hit a fast mover), so every label is nearly a function of the student's own observations. Stateful:
+    rsl-rl resets them where episodes end. A subclass builds ``self.shield`` in ``make_shield(batch, device)``."""
 
-    name = "ray CBF expert"
-    cfg_type = SafetyExpertCfg
-    check = staticmethod(check_cfg)
     groups = ("proprio", CLEAN_RAYS_GROUP)
 
     def __init__(self, obs, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int, **cfg):
         super().__init__(obs, obs_groups, obs_set, output_dim, **cfg)
-        from reasan.experts.ray_cbf import RayCbfCfg, RayCbfShield
-
-        sectors = RayCbfCfg().sectors
-        expert = dataclasses.replace(self.cfg, num_constraints=sectors)
         rays = obs[CLEAN_RAYS_GROUP]
-        self.shield = RayCbfShield(rays.shape[0], RayCbfCfg(expert=expert, sectors=sectors), device=rays.device)
+        self.shield = self.make_shield(rays.shape[0], rays.device)
 
     def reset(self, dones=None, hidden_state=None) -> None:
         if dones is not None:
@@ -116,6 +108,22 @@ class RayCbfExpertModel(ExpertTeacher):
 
     def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
         return self.shield.act(obs["proprio"], obs[CLEAN_RAYS_GROUP])
+
+
+class RayCbfExpertModel(RayFilterTeacher):
+    """The barrier filter over the rays (reasan.experts.ray_cbf) as teacher. Its sectors give the constraints
+    (num_constraints is ignored)."""
+
+    name = "ray CBF expert"
+    cfg_type = SafetyExpertCfg
+    check = staticmethod(check_cfg)
+
+    def make_shield(self, batch: int, device):
+        from reasan.experts.ray_cbf import RayCbfCfg, RayCbfShield
+
+        sectors = RayCbfCfg().sectors
+        expert = dataclasses.replace(self.cfg, num_constraints=sectors)
+        return RayCbfShield(batch, RayCbfCfg(expert=expert, sectors=sectors), device=device)
 
 
 class PredictiveExpertModel(ExpertTeacher):
@@ -130,28 +138,17 @@ class PredictiveExpertModel(ExpertTeacher):
         return predictive_command(command, vel_b, cons, self.cfg, lag_s=lag_s)
 
 
-class RayPredictiveExpertModel(ExpertTeacher):
-    """The predictive filter over the rays (reasan.experts.ray_predictive) as teacher: like RayCbfExpertModel, it
-    reads the student's proprio group and its rays without the training noise. Stateful (range-rate filter)."""
+class RayPredictiveExpertModel(RayFilterTeacher):
+    """The predictive filter over the rays (reasan.experts.ray_predictive) as teacher."""
 
     name = "ray predictive expert"
     cfg_type = PredictiveExpertCfg
     check = staticmethod(predictive.check_cfg)
-    groups = ("proprio", CLEAN_RAYS_GROUP)
 
-    def __init__(self, obs, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int, **cfg):
-        super().__init__(obs, obs_groups, obs_set, output_dim, **cfg)
+    def make_shield(self, batch: int, device):
         from reasan.experts.ray_predictive import RayPredictiveCfg, RayPredictiveShield
 
-        rays = obs[CLEAN_RAYS_GROUP]
-        self.shield = RayPredictiveShield(rays.shape[0], RayPredictiveCfg(predictive=self.cfg), device=rays.device)
-
-    def reset(self, dones=None, hidden_state=None) -> None:
-        if dones is not None:
-            self.shield.reset(dones.bool())
-
-    def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
-        return self.shield.act(obs["proprio"], obs[CLEAN_RAYS_GROUP])
+        return RayPredictiveShield(batch, RayPredictiveCfg(predictive=self.cfg), device=device)
 
 
 class PrivilegedShield(Policy):

@@ -73,8 +73,8 @@ def test_steering_turns_the_body_only_for_a_chaser():
     n = 1
     limits = limits_with_yaw(FREE, CFG)
     steer = steering_velocities(n, CFG, "cpu")
-    clearance = predicted_clearance(held_candidates(torch.zeros(1, 3), limits, CFG), steer, limits, torch.zeros(1, 3),
-                                    FREE, torch.tensor([0.05]), CFG)
+    _, clearance = predicted_clearance(held_candidates(torch.zeros(1, 3), limits, CFG), steer, limits,
+                                       torch.zeros(1, 3), FREE, torch.tensor([0.05]), CFG)
     assert clearance.shape[1] == len(CFG.input_scales) + len(CFG.forward_m_s) * len(CFG.lateral_m_s) + steer.shape[1]
     # a box near on the left: the command bends (or stops) but keeps its yaw rate
     box = obstacles((0.6, (0.0, -1.0), (0.0, 0.0), False, 0.3))
