@@ -9,6 +9,8 @@ env resets them and counts them).
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import torch
@@ -65,6 +67,18 @@ if wp is not None:
         a = force_adr[b]
         f = wp.vec3(sensordata[w, a], sensordata[w, a + 1], sensordata[w, a + 2])
         force_max[w, b] = wp.max(force_max[w, b], wp.length(f))
+
+
+def _warp_arrays(data) -> list:
+    """Every warp array of a mujoco_warp Data, those of its nested structs (contacts, constraints) included."""
+    arrays = []
+    for f in dataclasses.fields(data):
+        value = getattr(data, f.name)
+        if isinstance(value, wp.array):
+            arrays.append(value)
+        elif dataclasses.is_dataclass(value):
+            arrays.extend(_warp_arrays(value))
+    return arrays
 
 
 class WarpSim(BatchedSim):
@@ -126,6 +140,15 @@ class WarpSim(BatchedSim):
                 wp.launch(_contact_max_kernel, dim=(self.num_worlds, len(self.contact_body_names)),
                           inputs=[self._d.sensordata, self._force_adr, self._force_max])
 
+    def _compile_substeps(self, nsubsteps: int, contact_history: int) -> None:
+        """Launch the substeps once so that warp compiles their kernels before a graph capture (which records
+        launches and cannot compile), then put every array back: the warm-up must not advance the worlds."""
+        arrays = _warp_arrays(self._d) + [self._torque, self._force_max]
+        saved = [wp.clone(a) for a in arrays]
+        self._launch_substeps(nsubsteps, contact_history)
+        for array, copy in zip(arrays, saved):
+            wp.copy(array, copy)
+
     def step(self, joint_targets_rad: torch.Tensor, nsubsteps: int, contact_history: int) -> torch.Tensor:
         wp.to_torch(self._target).copy_(joint_targets_rad)
         self._overflow.zero_()
@@ -135,7 +158,7 @@ class WarpSim(BatchedSim):
             else:
                 key = (nsubsteps, contact_history)
                 if self._graph_key != key:
-                    self._launch_substeps(nsubsteps, contact_history)  # compile kernels outside the capture
+                    self._compile_substeps(nsubsteps, contact_history)
                     with wp.ScopedCapture() as capture:
                         self._launch_substeps(nsubsteps, contact_history)
                     self._graph, self._graph_key = capture.graph, key

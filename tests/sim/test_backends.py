@@ -6,6 +6,7 @@ import torch
 pytest.importorskip("mujoco_warp")
 from reasan.devices import warp_has_cpu  # noqa: E402
 
+from reasan.robots.go2 import go2  # noqa: E402
 from reasan.tasks.loco import LocoEnv  # noqa: E402
 from reasan.tasks.loco_cfg import LocoEnvCfg  # noqa: E402
 
@@ -53,3 +54,19 @@ def test_warp_reports_nonfinite_worlds():
     warp.sim.qvel[1, 0] = float("nan")
     unstable = warp.sim.step(warp.default_joint_pos.expand(2, -1).clone(), 4, 3).cpu()
     assert bool(unstable[1]) and not bool(unstable[0])
+
+
+def test_the_warm_up_before_a_graph_capture_leaves_the_worlds_as_they_were():
+    # On CUDA the first step of each substep count compiles its kernels by launching them once before the capture;
+    # that launch must not advance the worlds (it once did: every CUDA run began one policy step ahead).
+    warmed, plain = _env("warp"), _env("warp")
+    action = 0.5 * torch.randn(2, 12, generator=torch.Generator().manual_seed(1))
+    for env in (warmed, plain):
+        env.step(action.to(env.device))
+    before = warmed.sim.qpos.clone()
+    warmed.sim._compile_substeps(go2.DECIMATION, warmed.cfg.contact_history_substeps)
+    assert torch.equal(warmed.sim.qpos, before)
+    for env in (warmed, plain):
+        env.step(action.to(env.device))
+    assert torch.equal(warmed.sim.qpos, plain.sim.qpos)
+    assert torch.equal(warmed.sim.qvel, plain.sim.qvel)
