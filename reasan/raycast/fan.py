@@ -18,9 +18,10 @@ import torch
 from reasan.devices import import_warp, warp_device
 from reasan.interface import NUM_RAYS
 from reasan.errors import ReasanError
-from reasan.raycast.primitives import ray_box, ray_cylinder, reported_distance
 
 wp = import_warp()
+if wp is not None:  # without warp the module still serves its layout; cast_fan then says what to install
+    from reasan.raycast.primitives import ray_box, ray_cylinder, reported_distance
 
 LAYER_HEIGHTS_M = (0.0, 0.1, 0.2)
 """Heights of the three ray layers above the base origin."""

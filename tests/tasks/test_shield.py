@@ -132,3 +132,20 @@ def test_maze_tiles_put_the_robot_in_a_corridor_among_long_walls():
         ShieldEnv(bad)
     with pytest.raises(ValueError, match="odd rows"):
         maze_tiles(1, seed=0, rows=4)
+
+
+def test_kinematic_fidelity_runs_without_warp():
+    # A machine without warp (or a GPU host before it is installed) still trains the shield and nav kinematically:
+    # their rays come from the torch fan.
+    import subprocess
+    import sys
+    code = ("import sys, torch; sys.modules['warp'] = sys.modules['mujoco_warp'] = None\n"
+            "from reasan.tasks.shield import ShieldEnv, ShieldEnvCfg\n"
+            "c = ShieldEnvCfg(num_envs=2, fidelity='kinematic', backend='cpu', sim_device='cpu'); c.scene.bank_size = 4\n"
+            "env = ShieldEnv(c); obs, *_ = env.step(torch.zeros(2, 3))\n"
+            "assert obs['rays'].shape == (2, 180) and bool(torch.isfinite(obs['rays']).all())\n"
+            "from reasan.raycast.fan import cast_fan\n"
+            "try:\n    cast_fan(*[None] * 8)\nexcept Exception as err:\n    print(type(err).__name__, err)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "ReasanError" in out.stdout and "pip install warp-lang" in out.stdout
