@@ -21,6 +21,34 @@ def _sync() -> None:
         torch.cuda.synchronize()
 
 
+def _sync_sites(trainer, top: int = 8) -> list[dict]:
+    """The lines of reasan or rsl-rl that synchronise host and device most often over one more iteration, read from
+    CUDA's sync debug mode (a warning at every synchronising operation; the innermost frame outside torch names it)."""
+    import collections
+    import traceback
+    import warnings
+
+    sites: collections.Counter = collections.Counter()
+
+    def record(message, category, filename, lineno, file=None, line=None):
+        if "synchroniz" not in str(message):
+            return
+        frames = [f for f in traceback.extract_stack()[:-1] if "/torch/" not in f.filename and "/warnings" not in f.filename]
+        if frames:
+            sites[f"{Path(frames[-1].filename).parent.name}/{Path(frames[-1].filename).name}:{frames[-1].lineno}"] += 1
+
+    torch.cuda.set_sync_debug_mode("warn")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("always")
+            warnings.showwarning = record
+            trainer.train(1, verbose=False)
+            _sync()
+    finally:
+        torch.cuda.set_sync_debug_mode("default")
+    return [{"site": site, "syncs": n} for site, n in sites.most_common(top)]
+
+
 def bench_update(num_envs: int, backend: str | None, device: str, threads: int, iterations: int,
                  overrides: list[str] | None = None, top: int = 12) -> dict:
     """Profile ``iterations`` loco PPO iterations after one warm-up; overrides are ``agent.`` --set items."""
@@ -49,6 +77,7 @@ def bench_update(num_envs: int, backend: str | None, device: str, threads: int, 
             trainer.train(iterations, verbose=False)
             _sync()
         wall_s = time.perf_counter() - start
+        sync_sites = _sync_sites(trainer) if cuda else []
     events = prof.key_averages()
     # a record_function range on CUDA appears twice, host-side and as a device annotation (no host time)
     by_name = {e.key: e for e in events if e.device_type == DeviceType.CPU}
@@ -79,6 +108,7 @@ def bench_update(num_envs: int, backend: str | None, device: str, threads: int, 
         "phases_ms": {name.split(".")[1]: total_ms(name) for name in PHASES},
         "phases_device_ms": {name.split(".")[1]: device_ms(name) for name in PHASES} if cuda else {},
         "host_syncs": count(SYNC_EVENTS), "scalar_reads": count(SCALAR_READS),
+        "sync_sites": sync_sites,
         "top_ops": [{"name": e.key, "self_ms": getattr(e, self_key) / 1e3 / iterations, "calls": e.count / iterations}
                     for e in ranked],
     }
@@ -95,6 +125,9 @@ def print_update(r: dict) -> None:
         print("device time in those phases: " + ", ".join(f"{k} {v:.1f} ms" for k, v in r["phases_device_ms"].items()))
     print(f"per iteration: {r['host_syncs']:.0f} host syncs (stream/device/event synchronize), "
           f"{r['scalar_reads']:.0f} scalar reads (.item())")
+    if r["sync_sites"]:
+        print("most frequent synchronising lines (one iteration, CUDA sync debug mode): "
+              + ", ".join(f"{s['site']} x{s['syncs']}" for s in r["sync_sites"]))
     print(f"{'operator':<48} {'self ms':>9} {'calls':>7}")
     for op in r["top_ops"]:
         print(f"{op['name'][:48]:<48} {op['self_ms']:>9.2f} {op['calls']:>7.0f}")
