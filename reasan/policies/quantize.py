@@ -30,14 +30,18 @@ from reasan.errors import ReasanError
 from reasan.interface import STATE_INPUTS
 
 INT8_OPS = ("MatMul", "Gemm", "LSTM")
+INT8_FALLBACK_OPS = ("MatMul", "Gemm")
+"""Tried when the full set fails the check: some trained LSTMs lose too much to int8 weights (a nav policy here: 34 %
+of the action range with its LSTM quantised, 4 % without), and their MLP and ray layers still gain."""
 INT8_TOLERANCE = 0.1
 """Max abs action difference allowed between the int8 and the float graph over the random-input rollout, as a
 fraction of the float graph's largest abs action there (shipped policies: 0.5-1 %; small random-weight test
 policies up to 6 %; a broken quantisation: the whole range)."""
 
 
-def quantize_policy(float_path: Path, out_path: Path) -> None:
-    """Write the int8 copy of the exported policy ``float_path`` to ``out_path`` with the reasan metadata entry."""
+def quantize_policy(float_path: Path, out_path: Path, ops: tuple[str, ...] = INT8_OPS) -> None:
+    """Write the int8 copy of the exported policy ``float_path`` to ``out_path`` with the reasan metadata entry;
+    ``ops`` are the ONNX operator types whose weights become int8."""
     float_path, out_path = Path(float_path), Path(out_path)
     metadata = session_metadata(ort.InferenceSession(str(float_path), providers=["CPUExecutionProvider"]))
     if not metadata:
@@ -46,7 +50,7 @@ def quantize_policy(float_path: Path, out_path: Path) -> None:
         raw = Path(tmp) / out_path.name
         logging.disable(logging.WARNING)  # the quantiser logs advice on image models' pre-processing to the root logger
         try:
-            quantize_dynamic(str(float_path), str(raw), op_types_to_quantize=list(INT8_OPS),
+            quantize_dynamic(str(float_path), str(raw), op_types_to_quantize=list(ops),
                              weight_type=QuantType.QInt8, per_channel=True, reduce_range=True)
         finally:
             logging.disable(logging.NOTSET)
@@ -54,7 +58,7 @@ def quantize_policy(float_path: Path, out_path: Path) -> None:
     del proto.metadata_props[:]  # the quantiser copies the float model's entries; ours is rewritten below
     entry = proto.metadata_props.add()
     entry.key = METADATA_KEY
-    entry.value = json.dumps({**metadata, "precision": "int8", "quantized_ops": list(INT8_OPS),
+    entry.value = json.dumps({**metadata, "precision": "int8", "quantized_ops": list(ops),
                               "quantized_from_sha256": sha256_file(float_path)})
     onnx.save(proto, str(out_path))
 
@@ -82,20 +86,23 @@ def int8_rollout_error(float_path: Path, int8_path: Path, steps: int = 50, batch
 
 
 def add_int8(folder: Path, tolerance: float = INT8_TOLERANCE) -> float:
-    """Write ``folder``/policy_int8.onnx from ``folder``/policy.onnx; returns the relative rollout error
-    (int8_rollout_error). Nothing is written when it exceeds ``tolerance``."""
+    """Write ``folder``/policy_int8.onnx from ``folder``/policy.onnx, with every INT8_OPS weight in int8 or, where
+    that fails the check, the INT8_FALLBACK_OPS ones; returns the relative rollout error (int8_rollout_error).
+    Nothing is written when both exceed ``tolerance``."""
     folder = Path(folder)
     float_path = folder / POLICY_FILE
     if not float_path.is_file():
         raise ReasanError(f"{str(folder)!r} has no {POLICY_FILE} to quantise; export the policy with reasan-export "
                           f"first")
+    errors = []
     with tempfile.TemporaryDirectory(dir=folder, prefix=".int8-") as tmp:  # same file system: an atomic rename
         staged = Path(tmp) / POLICY_INT8_FILE
-        quantize_policy(float_path, staged)
-        error = int8_rollout_error(float_path, staged)
-        if error > tolerance:
-            raise ReasanError(f"the int8 graph's actions differ from the float one's by {100 * error:.1f} % > "
-                              f"{100 * tolerance:g} % of their range over a random rollout; "
-                              f"{POLICY_INT8_FILE} not written")
-        staged.replace(folder / POLICY_INT8_FILE)
-    return error
+        for ops in (INT8_OPS, INT8_FALLBACK_OPS):
+            quantize_policy(float_path, staged, ops)
+            errors.append(int8_rollout_error(float_path, staged))
+            if errors[-1] <= tolerance:
+                staged.replace(folder / POLICY_INT8_FILE)
+                return errors[-1]
+    tried = " and ".join(f"{100 * e:.1f} % ({'+'.join(ops)})" for e, ops in zip(errors, (INT8_OPS, INT8_FALLBACK_OPS)))
+    raise ReasanError(f"the int8 graph's actions differ from the float one's by {tried} > {100 * tolerance:g} % of "
+                      f"their range over a random rollout; {POLICY_INT8_FILE} not written")

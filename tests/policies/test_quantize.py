@@ -12,7 +12,8 @@ import pytest
 from reasan.artifacts import METADATA_KEY, sha256_file
 from reasan.cli.export import main as export_main
 from reasan.errors import ReasanError
-from reasan.policies.quantize import INT8_TOLERANCE, add_int8, int8_rollout_error
+from reasan.policies.quantize import (INT8_FALLBACK_OPS, INT8_TOLERANCE, add_int8, int8_rollout_error,
+                                     quantize_policy)
 
 
 def metadata(path) -> dict:
@@ -56,3 +57,19 @@ def test_quantize_cli_adds_the_int8_graph_to_an_older_export(exported, tmp_path,
     assert "no policy.onnx to quantise" in cli_error(export_main, ["--quantize", str(tmp_path)])
     assert "drop RUN and --out" in cli_error(export_main, ["--quantize", str(folder), "--out", str(tmp_path / "x")])
     assert "give a run folder or checkpoint and --out DIR" in cli_error(export_main, [])
+
+
+def test_an_lstm_that_fails_the_check_stays_in_float(exported, tmp_path):
+    # the full int8 set first; where its error is over the tolerance, the MLP and ray layers alone
+    folder = tmp_path / "nav"
+    folder.mkdir()
+    shutil.copy(exported / "policy.onnx", folder)
+    full = json.loads((exported / "export.json").read_text())["int8_relative_error"]
+    quantize_policy(folder / "policy.onnx", tmp_path / "mlp.onnx", INT8_FALLBACK_OPS)
+    without_lstm = int8_rollout_error(folder / "policy.onnx", tmp_path / "mlp.onnx")
+    assert without_lstm < full  # so a tolerance between the two takes the fallback
+    error = add_int8(folder, tolerance=(full + without_lstm) / 2)
+    assert error == pytest.approx(without_lstm)
+    assert metadata(folder / "policy_int8.onnx")["quantized_ops"] == ["MatMul", "Gemm"]
+    ops = {node.op_type for node in onnx.load(str(folder / "policy_int8.onnx")).graph.node}
+    assert "LSTM" in ops and "DynamicQuantizeLSTM" not in ops
