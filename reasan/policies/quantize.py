@@ -35,7 +35,7 @@ INT8_FALLBACK_OPS = ("MatMul", "Gemm")
 of the action range with its LSTM quantised, 4 % without), and their MLP and ray layers still gain."""
 INT8_TOLERANCE = 0.1
 """Max abs action difference allowed between the int8 and the float graph over the random-input rollout, as a
-fraction of the float graph's largest abs action there (shipped policies: 0.5-1 %; small random-weight test
+fraction of the float graph's largest abs action there (shipped policies: 2-6 %; small random-weight test
 policies up to 6 %; a broken quantisation: the whole range)."""
 
 

@@ -2,6 +2,8 @@
 fidelity resumed in physics, and the errors of bad input."""
 
 import json
+import subprocess
+import sys
 
 import onnx
 import pytest
@@ -135,10 +137,7 @@ def test_maze_tiles_put_the_robot_in_a_corridor_among_long_walls():
 
 
 def test_kinematic_fidelity_runs_without_warp():
-    # A machine without warp (or a GPU host before it is installed) still trains the shield and nav kinematically:
-    # their rays come from the torch fan.
-    import subprocess
-    import sys
+    # A machine without warp still trains the shield and nav kinematically: their rays come from the torch fan.
     code = ("import sys, torch; sys.modules['warp'] = sys.modules['mujoco_warp'] = None\n"
             "from reasan.tasks.shield import ShieldEnv, ShieldEnvCfg\n"
             "c = ShieldEnvCfg(num_envs=2, fidelity='kinematic', backend='cpu', sim_device='cpu'); c.scene.bank_size = 4\n"
