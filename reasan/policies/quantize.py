@@ -33,6 +33,8 @@ INT8_OPS = ("MatMul", "Gemm", "LSTM")
 INT8_FALLBACK_OPS = ("MatMul", "Gemm")
 """Tried when the full set fails the check: some trained LSTMs lose too much to int8 weights (a nav policy here: 34 %
 of the action range with its LSTM quantised, 4 % without), and their MLP and ray layers still gain."""
+INT8_OP_SETS = (INT8_OPS, INT8_FALLBACK_OPS)
+"""The operator sets add_int8 tries, in order."""
 INT8_TOLERANCE = 0.1
 """Max abs action difference allowed between the int8 and the float graph over the random-input rollout, as a
 fraction of the float graph's largest abs action there (shipped policies: 2-6 %; small random-weight test
@@ -97,12 +99,12 @@ def add_int8(folder: Path, tolerance: float = INT8_TOLERANCE) -> float:
     errors = []
     with tempfile.TemporaryDirectory(dir=folder, prefix=".int8-") as tmp:  # same file system: an atomic rename
         staged = Path(tmp) / POLICY_INT8_FILE
-        for ops in (INT8_OPS, INT8_FALLBACK_OPS):
+        for ops in INT8_OP_SETS:
             quantize_policy(float_path, staged, ops)
             errors.append(int8_rollout_error(float_path, staged))
             if errors[-1] <= tolerance:
                 staged.replace(folder / POLICY_INT8_FILE)
                 return errors[-1]
-    tried = " and ".join(f"{100 * e:.1f} % ({'+'.join(ops)})" for e, ops in zip(errors, (INT8_OPS, INT8_FALLBACK_OPS)))
+    tried = " and ".join(f"{100 * e:.1f} % ({'+'.join(ops)})" for e, ops in zip(errors, INT8_OP_SETS))
     raise ReasanError(f"the int8 graph's actions differ from the float one's by {tried} > {100 * tolerance:g} % of "
                       f"their range over a random rollout; {POLICY_INT8_FILE} not written")
