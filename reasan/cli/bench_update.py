@@ -51,7 +51,8 @@ def _sync_sites(trainer, top: int = 8) -> list[dict]:
 
 def bench_update(num_envs: int, backend: str | None, device: str, threads: int, iterations: int,
                  overrides: list[str] | None = None, top: int = 12) -> dict:
-    """Profile ``iterations`` loco PPO iterations after one warm-up; overrides are ``agent.`` --set items."""
+    """Time ``iterations`` loco PPO iterations after one warm-up, then profile as many; overrides are ``agent.``
+    --set items."""
     from torch.autograd import DeviceType
     from torch.profiler import ProfilerActivity, profile
 
@@ -72,6 +73,10 @@ def bench_update(num_envs: int, backend: str | None, device: str, threads: int, 
         trainer = Trainer(task, cfg.env, cfg.agent, env, Path(tmp), device=device)
         trainer.train(1, verbose=False)  # warm-up: allocation, cuDNN plans, warp kernels
         _sync()
+        start = time.perf_counter()  # the speed without the profiler, which adds host time to every operator
+        trainer.train(iterations, verbose=False)
+        _sync()
+        plain_s = time.perf_counter() - start
         start = time.perf_counter()
         with profile(activities=activities) as prof:
             trainer.train(iterations, verbose=False)
@@ -104,7 +109,9 @@ def bench_update(num_envs: int, backend: str | None, device: str, threads: int, 
         "ppo": {"epochs": cfg.agent.ppo.num_learning_epochs, "mini_batches": cfg.agent.ppo.num_mini_batches,
                 "steps_per_env": cfg.agent.num_steps_per_env, "tf32": cfg.agent.tf32,
                 "mixed_precision": cfg.agent.ppo.use_mixed_precision},
-        "iteration_ms": wall_s * 1e3 / iterations, "env_steps_per_s": steps * iterations / wall_s,
+        "iteration_ms": plain_s * 1e3 / iterations, "env_steps_per_s": steps * iterations / plain_s,
+        "profiled_iteration_ms": wall_s * 1e3 / iterations,
+        "sync_free_batches": cfg.agent.sync_free_batches,
         "phases_ms": {name.split(".")[1]: total_ms(name) for name in PHASES},
         "phases_device_ms": {name.split(".")[1]: device_ms(name) for name in PHASES} if cuda else {},
         "host_syncs": count(SYNC_EVENTS), "scalar_reads": count(SCALAR_READS),
@@ -118,8 +125,9 @@ def print_update(r: dict) -> None:
     p = r["ppo"]
     print(f"loco PPO iteration, {r['num_envs']} envs on {r['backend']} physics, learner on {r['device']} ({r['gpu']}); "
           f"{p['epochs']} epochs x {p['mini_batches']} mini-batches of {p['steps_per_env']} steps, tf32 {p['tf32']}, "
-          f"bf16 {p['mixed_precision']}")
-    print(f"iteration {r['iteration_ms']:.1f} ms = {r['env_steps_per_s']:,.0f} env-steps/s with the update; "
+          f"bf16 {p['mixed_precision']}, mini-batches laid out once per update {r['sync_free_batches']}")
+    print(f"iteration {r['iteration_ms']:.1f} ms = {r['env_steps_per_s']:,.0f} env-steps/s with the update")
+    print(f"under the profiler: iteration {r['profiled_iteration_ms']:.1f} ms; "
           + ", ".join(f"{k} {v:.1f} ms" for k, v in r["phases_ms"].items()))
     if r["phases_device_ms"]:
         print("device time in those phases: " + ", ".join(f"{k} {v:.1f} ms" for k, v in r["phases_device_ms"].items()))

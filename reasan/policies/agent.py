@@ -47,6 +47,9 @@ class AgentCfg:
     critic_warmup_iterations: int = 0
     """PPO from an actor trained otherwise (a distilled student): the actor stays frozen at its learning rate for
     this many iterations while the fresh critic learns its values."""
+    sync_free_batches: bool = True
+    """Recurrent PPO mini-batches from reasan.train.storage, laid out once per update, rather than rsl-rl's
+    generator, which re-derives the layout in every mini-batch with host syncs; the batches are the same."""
     model: RecurrentModelCfg = field(default_factory=RecurrentModelCfg)
     ppo: PpoCfg = field(default_factory=PpoCfg)
 

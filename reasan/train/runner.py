@@ -23,6 +23,7 @@ from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg
 from reasan.tasks.registry import TaskSpec
 from reasan.train.checkpoint import deferred_interrupts, latest_checkpoint, load_checkpoint, save_atomic
+from reasan.train.storage import TrajectoryStorage
 
 
 class ReasanRunner(OnPolicyRunner):
@@ -107,6 +108,8 @@ class Trainer:
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints whole model reprs at construction
             self.runner = ReasanRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
         self.alg = self.runner.alg
+        if not is_distillation(self.alg) and agent_cfg.sync_free_batches:
+            self.alg.storage = TrajectoryStorage.like(self.alg.storage)
         self.world_size = self.runner.gpu_world_size
         self.is_main = self.runner.gpu_global_rank == 0
         """Only rank 0 logs and writes checkpoints; every rank steps its own envs."""

@@ -9,7 +9,7 @@ def test_update_profile_has_phases_and_operators():
                      overrides=["agent.ppo.num_mini_batches=2", "agent.ppo.num_learning_epochs=1"])
     phases = r["phases_ms"]
     assert set(phases) == {"collect", "returns", "update"} and phases["update"] > 0.0 and phases["collect"] > 0.0
-    assert r["iteration_ms"] >= phases["collect"] and r["env_steps_per_s"] > 0.0
+    assert r["profiled_iteration_ms"] >= phases["collect"] and r["env_steps_per_s"] > 0.0
     assert r["ppo"]["epochs"] == 1 and r["ppo"]["mini_batches"] == 2
     assert r["scalar_reads"] > 0  # PPO reads its losses with .item(): the profile must see them
     assert r["top_ops"] and all(op["calls"] > 0 for op in r["top_ops"])
