@@ -50,6 +50,9 @@ class AgentCfg:
     sync_free_batches: bool = True
     """Recurrent PPO mini-batches from reasan.train.storage, laid out once per update, rather than rsl-rl's
     generator, which re-derives the layout in every mini-batch with host syncs; the batches are the same."""
+    fused_adam: bool = True
+    """On CUDA, PPO's Adam runs as one fused kernel over all parameters, its step counters on the device (rsl-rl's
+    default Adam reads each parameter's counter on the host at every step); the same update rule."""
     model: RecurrentModelCfg = field(default_factory=RecurrentModelCfg)
     ppo: PpoCfg = field(default_factory=PpoCfg)
 

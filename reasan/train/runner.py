@@ -91,6 +91,12 @@ def mean_logs(logs: dict[str, list]) -> dict[str, float]:
     return dict(zip(logs, means.tolist()))
 
 
+def fused_adam(adam: torch.optim.Adam) -> torch.optim.Adam:
+    """A fresh fused Adam over the same parameters and settings (before any step: no state to carry)."""
+    return torch.optim.Adam(adam.param_groups[0]["params"], **{k: v for k, v in adam.defaults.items()
+                                                               if k not in ("foreach", "fused")}, fused=True)
+
+
 class Trainer:
     """Runs PPO on one env; ``train`` may be called once per process."""
 
@@ -108,8 +114,11 @@ class Trainer:
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints whole model reprs at construction
             self.runner = ReasanRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
         self.alg = self.runner.alg
-        if not is_distillation(self.alg) and agent_cfg.sync_free_batches:
-            self.alg.storage = TrajectoryStorage.like(self.alg.storage)
+        if not is_distillation(self.alg):
+            if agent_cfg.sync_free_batches:
+                self.alg.storage = TrajectoryStorage.like(self.alg.storage)
+            if agent_cfg.fused_adam and str(device).startswith("cuda") and type(self.alg.optimizer) is torch.optim.Adam:
+                self.alg.optimizer = fused_adam(self.alg.optimizer)
         self.world_size = self.runner.gpu_world_size
         self.is_main = self.runner.gpu_global_rank == 0
         """Only rank 0 logs and writes checkpoints; every rank steps its own envs."""

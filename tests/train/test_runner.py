@@ -182,3 +182,21 @@ def test_log_line_shows_a_dash_until_an_episode_ends(tmp_path, capsys):
           "--set", "agent.num_steps_per_env=2", "--set", "env.num_threads=1"])  # 2 steps: no 20 s episode ends
     line = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("it 1/1"))
     assert "reward        - | ep_len      - |" in line and "nan" not in line
+
+
+def test_fused_adam_takes_the_same_steps():
+    from reasan.train.runner import fused_adam
+
+    torch.manual_seed(0)
+    plain_params = [torch.nn.Parameter(torch.randn(4, 3)), torch.nn.Parameter(torch.randn(3))]
+    fused_params = [torch.nn.Parameter(p.detach().clone()) for p in plain_params]
+    plain = torch.optim.Adam(plain_params, lr=3e-3, betas=(0.8, 0.99))
+    fused = fused_adam(torch.optim.Adam(fused_params, lr=3e-3, betas=(0.8, 0.99)))
+    assert fused.defaults["fused"] and fused.defaults["betas"] == (0.8, 0.99)
+    for _ in range(3):
+        for params, opt in ((plain_params, plain), (fused_params, fused)):
+            opt.zero_grad()
+            (params[0].sum(dim=0) * params[1]).square().sum().backward()
+            opt.step()
+    for a, b in zip(plain_params, fused_params):
+        torch.testing.assert_close(a, b)
