@@ -28,7 +28,11 @@ class GuidanceExpertCfg:
     lookahead_m: float = 1.0
     """Arc length along the field's path from the robot's projection to the point the command heads for."""
     goal_speed_gain_1_s: float = 1.0
-    """Speed at most this x the goal distance (slows into the goal)."""
+    """Speed at most this x the goal distance beyond hold_radius_m (slows into the goal)."""
+    hold_radius_m: float = 0.0
+    """Within this of the goal the speed gain is hold_speed_gain_1_s (continuous at the radius): a robot the shield
+    pushes off its goal comes back slowly instead of walking into what it dodged (Hold)."""
+    hold_speed_gain_1_s: float = 1.0
     stop_radius_m: float = 0.3
     """Within this of the goal the robot no longer turns."""
     slow_clearance_m: float = 0.3
@@ -65,7 +69,7 @@ def check_cfg(cfg: GuidanceExpertCfg) -> None:
     for name in ("min_speed_fraction", "misaligned_speed_fraction"):
         if not 0.0 <= getattr(cfg, name) <= 1.0:
             raise ReasanError(f"guidance expert: {name}={getattr(cfg, name)} must lie in [0, 1]")
-    for name in ("yaw_gain", "max_yaw_rate_rad_s", "stop_radius_m"):
+    for name in ("yaw_gain", "max_yaw_rate_rad_s", "stop_radius_m", "hold_radius_m", "hold_speed_gain_1_s"):
         if getattr(cfg, name) < 0.0:
             raise ReasanError(f"guidance expert: {name}={getattr(cfg, name)} must not be negative")
 
@@ -126,7 +130,8 @@ def follow_command(path_b: torch.Tensor, goal_b: torch.Tensor, clearance_m: torc
     travel = target / reach.clamp(min=1e-6)[:, None]
     heading = torch.atan2(travel[:, 1], travel[:, 0])
     goal_m = goal_b.norm(dim=1)
-    speed = (cfg.goal_speed_gain_1_s * goal_m).clamp(max=cfg.max_speed_m_s)
+    speed = (cfg.hold_speed_gain_1_s * goal_m.clamp(max=cfg.hold_radius_m)
+             + cfg.goal_speed_gain_1_s * (goal_m - cfg.hold_radius_m).clamp(min=0.0)).clamp(max=cfg.max_speed_m_s)
     ramp = (clearance_m - cfg.slow_clearance_m) / (cfg.full_speed_clearance_m - cfg.slow_clearance_m)
     speed = speed * ramp.clamp(cfg.min_speed_fraction, 1.0)
     beyond = carrot(path_b, cfg.lookahead_m + cfg.corner_lookahead_m) - target

@@ -79,8 +79,10 @@ class SoftChase(ObstacleMotion):
 
 
 class PingPong(ObstacleMotion):
-    def reset(self, world_ids: torch.Tensor, robot_xy: torch.Tensor, num_active: torch.Tensor) -> None:
-        """Place ring end points around robot_xy (k, 2) for the first num_active (k,) obstacles of each world."""
+    def reset(self, world_ids: torch.Tensor, robot_xy: torch.Tensor, num_active: torch.Tensor,
+              through: torch.Tensor | None = None) -> None:
+        """Place ring end points around robot_xy (k, 2) for the first num_active (k,) obstacles of each world; in
+        the worlds where ``through`` (k,) bool is set, every far end is the start mirrored through the robot."""
         k, n_obst = int(world_ids.numel()), self.pos.shape[1]
         spacing = torch.clamp(2.0 * math.pi / num_active.clamp(min=1).float(), max=math.pi)[:, None]  # (k, 1)
         index = torch.arange(n_obst, device=self.device)[None, :].float()
@@ -90,6 +92,8 @@ class PingPong(ObstacleMotion):
         a = robot_xy[:, None, :] + unit(angle_a) * radius[..., None]
         b = robot_xy[:, None, :] + unit(angle_a + 2.0 * spacing) * radius[..., None]
         mirrored = torch.rand((k, n_obst), generator=self.gen, device=self.device) < self.cfg.mirror_prob
+        if through is not None:
+            mirrored |= through[:, None]
         b = torch.where(mirrored[..., None], 2.0 * robot_xy[:, None, :] - a, b)
         self.pos[world_ids], self.start[world_ids], self.target[world_ids] = a, a, b
         self.speed[world_ids] = self._uniform(*self.cfg.speed_range_m_s, (k, n_obst))

@@ -93,6 +93,9 @@ class NavCurriculumCfg:
     max_dynamic: int = 9
     """Active ping-pong obstacles = level (Scatter only), at most this many."""
     no_dynamic_prob: float = 0.1
+    hold_prob: float = 0.0
+    """Scatter episodes whose goal is the spawn itself, the Hold scenario: the robot is to stay while the ping-pong
+    obstacles cross where it stands (the shield dodges, the nav brings it back without walking into them)."""
     ring_radius_m: tuple[float, float] = (2.0, 3.0)
     """Ping-pong ring radius U(a, b + ring_radius_per_level_m * level) around the spawn."""
     ring_radius_per_level_m: float = 0.5
@@ -125,6 +128,8 @@ def check_cfg(cfg: NavEnvCfg) -> None:
     check_loco_model(cfg, "the nav task's frozen loco")
     if cfg.scene.scatter_guidance_subcells < 1 or cfg.scene.scatter_guidance_subcells % 2 == 0:
         raise ReasanError(f"env.scene.scatter_guidance_subcells={cfg.scene.scatter_guidance_subcells}; use an odd number")
+    if not 0.0 <= cfg.curriculum.hold_prob <= 1.0:
+        raise ReasanError(f"env.curriculum.hold_prob={cfg.curriculum.hold_prob}; it is a probability, in [0, 1]")
     if cfg.expert_obs and cfg.expert_path_points < 2:
         raise ReasanError(f"env.expert_path_points={cfg.expert_path_points}; the expert's path needs at least 2")
 
@@ -345,6 +350,12 @@ class NavEnv(BatchedEnv, RaySensing):
             self.spawn_xy[ids] = spawn
             self.goal_w[ids] = bank.goal_xy[entry] - spawn + self._rand(-sc.goal_jitter_m, sc.goal_jitter_m, (m, 2))
         self.guidance_on[env_ids] = True
+        hold = None
+        if cur.hold_prob > 0.0:  # drawn only then, so that runs without Hold episodes keep their random stream
+            hold = (torch.rand(k, generator=self.generator, device=dev) < cur.hold_prob) & (
+                self.env_type[env_ids] == SCATTER)
+            self.goal_w[env_ids] = torch.where(hold[:, None], torch.zeros_like(self.goal_w[env_ids]), self.goal_w[env_ids])
+            self.guidance_on[env_ids] = ~hold
         # ping-pong obstacles by level (Scatter only), on a ring U(2, 3 + 0.5 level) around the spawn
         level = self.levels[env_ids]
         active = level.clamp(max=nd)
@@ -362,7 +373,7 @@ class NavEnv(BatchedEnv, RaySensing):
         lay.half_extent_m[rows, slots] = halves[..., None].expand(-1, -1, 2)
         lay.height_m[rows, slots] = DYNAMIC_HEIGHT_M
         lay.yaw_rad[rows, slots] = self._rand(-math.pi, math.pi, (k, nd)) * (kinds == BOX)
-        self.motion.reset(env_ids, torch.zeros(k, 2, device=dev), active)  # unit ring, scaled below
+        self.motion.reset(env_ids, torch.zeros(k, 2, device=dev), active, through=hold)  # unit ring, scaled below
         high = cur.ring_radius_m[1] + cur.ring_radius_per_level_m * level.float()
         radius = cur.ring_radius_m[0] + (high[:, None] - cur.ring_radius_m[0]) * torch.rand(
             k, nd, generator=self.generator, device=dev)

@@ -48,6 +48,17 @@ def test_near_the_goal_slower():
     assert cmd[1].abs().item() < 1e-5
 
 
+@pytest.mark.parametrize("goal_m, speed_m_s", [(0.5, 0.15), (1.5, 0.45), (2.0, 1.2)])
+def test_within_the_hold_radius_the_robot_comes_back_slowly(goal_m, speed_m_s):
+    """hold_radius_m 1.5, gain 0.3 inside and 1.5 beyond: speed 0.3 d inside, 0.45 + 1.5 (d - 1.5) beyond."""
+    from dataclasses import replace
+
+    cfg = replace(CFG, hold_radius_m=1.5, hold_speed_gain_1_s=0.3, goal_speed_gain_1_s=1.5)
+    path = torch.linspace(0.0, goal_m, 8)[None, :, None] * torch.tensor([1.0, 0.0])
+    cmd = follow_command(path, torch.tensor([[goal_m, 0.0]]), torch.tensor([FAR_M]), cfg)[0]
+    assert cmd[0].item() == pytest.approx(speed_m_s, abs=1e-5) and cmd[1].abs().item() < 1e-6
+
+
 def test_close_to_a_wall_slower():
     field = corridor()
     mid = 0.5 * (CFG.slow_clearance_m + CFG.full_speed_clearance_m)

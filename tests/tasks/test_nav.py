@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from reasan.deploy.metadata import nav_metadata
+from reasan.errors import ReasanError
 from reasan.policies.agent import RayAgentCfg
 from reasan.tasks.nav import MAZE, SCATTER, NavEnv, NavEnvCfg
 from reasan.tasks.shielded_body import ShieldLineageWarning, shield_loco_mismatch
@@ -163,3 +164,24 @@ def test_shield_trained_against_other_loco_warns(tmp_path, shield, tiny_policy):
     with warnings.catch_warnings():
         warnings.simplefilter("error", ShieldLineageWarning)
         NavEnv(nav_cfg(shield, n=2))
+
+
+def test_hold_episodes_put_the_goal_at_the_spawn_and_the_obstacles_through_it(shield):
+    cfg = nav_cfg(shield)
+    cfg.curriculum.hold_prob, cfg.curriculum.no_dynamic_prob, cfg.curriculum.fixed_level = 1.0, 0.0, 4
+    env = NavEnv(cfg)
+    env.reset()
+    scatter = env.env_type == SCATTER
+    assert bool((env.goal_w[scatter] == 0).all()) and not bool(env.guidance_on[scatter].any())
+    assert bool((env.goal_w[~scatter].norm(dim=1) > 1.0).all()) and bool(env.guidance_on[~scatter].all())
+    m = env.motion  # every leg of a Hold world's ping-pong obstacles crosses the spawn (the origin)
+    active = torch.arange(m.pos.shape[1])[None, :] < env.num_dynamic[:, None]
+    through = (m.start + m.target).norm(dim=-1) < 1e-5
+    assert bool(through[scatter][active[scatter]].all()) and bool(active[scatter].any())
+
+
+def test_a_hold_probability_outside_zero_to_one_is_refused(shield):
+    cfg = nav_cfg(shield)
+    cfg.curriculum.hold_prob = 1.5
+    with pytest.raises(ReasanError, match="hold_prob"):
+        NavEnv(cfg)
