@@ -52,6 +52,14 @@ class GuidanceExpertCfg:
     """w_z = yaw_gain x heading error of the travel direction, rad/s per rad."""
     max_yaw_rate_rad_s: float = 3.0
     """The loco's own limit (the shipped loco reaches about +-2.9 rad/s there, models/loco/response.json)."""
+    yield_range_m: float = 0.0
+    """A moving obstacle (its centre) within this distance ahead of the robot and inside the travel corridor caps
+    the speed, from yield_speed_m_s at yield_min_m up to full at this range: what the robot meets slowly, the
+    shield has time to dodge (two robots head-on close at twice the speed). 0 turns it off."""
+    yield_min_m: float = 1.0
+    yield_speed_m_s: float = 0.6
+    yield_corridor_m: float = 1.0
+    """Half-width of the corridor ahead, about the travel direction, m."""
     max_lateral_m_s: float = 1.0
     max_backward_m_s: float = 0.8
     """The velocity is scaled down (its direction kept) to these limits of the loco's comfortable box."""
@@ -69,7 +77,11 @@ def check_cfg(cfg: GuidanceExpertCfg) -> None:
     for name in ("min_speed_fraction", "misaligned_speed_fraction"):
         if not 0.0 <= getattr(cfg, name) <= 1.0:
             raise ReasanError(f"guidance expert: {name}={getattr(cfg, name)} must lie in [0, 1]")
-    for name in ("yaw_gain", "max_yaw_rate_rad_s", "stop_radius_m", "hold_radius_m", "hold_speed_gain_1_s"):
+    if cfg.yield_range_m > 0.0 and not cfg.yield_range_m > cfg.yield_min_m:
+        raise ReasanError(f"guidance expert: yield_range_m={cfg.yield_range_m} must exceed yield_min_m="
+                          f"{cfg.yield_min_m} (or be 0: no yielding)")
+    for name in ("yaw_gain", "max_yaw_rate_rad_s", "stop_radius_m", "hold_radius_m", "hold_speed_gain_1_s",
+                 "yield_range_m", "yield_min_m", "yield_speed_m_s", "yield_corridor_m"):
         if getattr(cfg, name) < 0.0:
             raise ReasanError(f"guidance expert: {name}={getattr(cfg, name)} must not be negative")
 
@@ -121,10 +133,22 @@ def carrot(path_b: torch.Tensor, lookahead_m: float) -> torch.Tensor:
     return take(path_b[:, :-1]) + frac[:, None] * take(seg)
 
 
+def yield_cap(moving_b: torch.Tensor, travel: torch.Tensor, cfg: GuidanceExpertCfg) -> torch.Tensor:
+    """(N,) speed cap, m/s, from the moving obstacles' centres moving_b (N, K, 2) (yaw frame; far away where a slot
+    is empty) and the unit travel direction (N, 2): the nearest one ahead inside the corridor sets it."""
+    along = (moving_b * travel[:, None, :]).sum(-1)
+    across = (moving_b[..., 0] * travel[:, None, 1] - moving_b[..., 1] * travel[:, None, 0]).abs()
+    ahead = (along > 0.0) & (across < cfg.yield_corridor_m)
+    nearest = torch.where(ahead, along, torch.full_like(along, math.inf)).amin(dim=1)
+    ramp = ((nearest - cfg.yield_min_m) / (cfg.yield_range_m - cfg.yield_min_m)).clamp(0.0, 1.0)
+    return cfg.yield_speed_m_s + (cfg.max_speed_m_s - cfg.yield_speed_m_s) * ramp
+
+
 def follow_command(path_b: torch.Tensor, goal_b: torch.Tensor, clearance_m: torch.Tensor,
-                   cfg: GuidanceExpertCfg) -> torch.Tensor:
+                   cfg: GuidanceExpertCfg, moving_b: torch.Tensor | None = None) -> torch.Tensor:
     """(N, 3) command (v_x, v_y, w_z) along the path path_b (N, P, 2) from the goal goal_b (N, 2) and the
-    clearance (N,), m, all in the robot's yaw frame (module docstring)."""
+    clearance (N,), m, all in the robot's yaw frame (module docstring); moving_b (N, K, 2), the moving obstacles'
+    centres, for yield_range_m."""
     target = carrot(path_b, cfg.lookahead_m)
     reach = target.norm(dim=1)
     travel = target / reach.clamp(min=1e-6)[:, None]
@@ -140,6 +164,8 @@ def follow_command(path_b: torch.Tensor, goal_b: torch.Tensor, clearance_m: torc
     straightness = (1.0 - turn / (0.5 * math.pi)).clamp(min=0.0)  # 1 on a straight path, 0 at a right angle or more
     corner_cap = cfg.corner_speed_m_s + (cfg.max_speed_m_s - cfg.corner_speed_m_s) * straightness
     speed = torch.minimum(speed, corner_cap)
+    if cfg.yield_range_m > 0.0 and moving_b is not None and moving_b.shape[1] > 0:
+        speed = torch.minimum(speed, yield_cap(moving_b, travel, cfg))
     speed = speed * (1.0 - (1.0 - cfg.misaligned_speed_fraction) * heading.abs() / math.pi)
     v = speed[:, None] * travel * (reach > 1e-6)[:, None]
     # scale, not clip: a clipped component would turn the velocity off the path

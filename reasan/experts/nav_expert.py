@@ -17,8 +17,11 @@ from reasan.experts.guidance_map import GuidanceMapCfg, layout_guidance
 from reasan.experts.teacher import EXPERT_GROUP, ExpertTeacher
 from reasan.interface import NUM_RAYS
 
-HEAD_DIM = 3
-"""goal (x, y) in the yaw frame, m (2); clearance, m (1); then the path points (x, y) in the yaw frame, m."""
+HEAD_DIM = 4
+"""goal (x, y) in the yaw frame, m (2); clearance, m (1); K, the number of moving-obstacle slots (1); then the K
+moving obstacles' centres and the path points, (x, y) in the yaw frame, m."""
+FAR_M = 1e3
+"""Where the observation puts what is infinitely far (no obstacle; an empty moving slot): it must be finite."""
 
 
 def _to_yaw_frame(xy_w: torch.Tensor, yaw_rad: torch.Tensor) -> torch.Tensor:
@@ -28,15 +31,28 @@ def _to_yaw_frame(xy_w: torch.Tensor, yaw_rad: torch.Tensor) -> torch.Tensor:
     return torch.stack([c * xy_w[..., 0] + s * xy_w[..., 1], -s * xy_w[..., 0] + c * xy_w[..., 1]], dim=-1)
 
 
-def pack(goal_b: torch.Tensor, clearance_m: torch.Tensor, path_b: torch.Tensor) -> torch.Tensor:
-    """(N, HEAD_DIM + 2 P) from goal_b (N, 2), clearance_m (N,) and path_b (N, P, 2); a clearance beyond the
-    obstacles (+inf) is written as 1 km (the observation must be finite)."""
-    return torch.cat([goal_b, clearance_m.clamp(max=1e3)[:, None], path_b.flatten(1)], dim=1)
+def moving_in_yaw_frame(center_w: torch.Tensor, active: torch.Tensor, pos_w: torch.Tensor,
+                        yaw_rad: torch.Tensor) -> torch.Tensor:
+    """(N, K, 2) the moving obstacles' centres center_w (N, K, 2) relative to the robots at pos_w (N, 2) with yaw
+    (N,), in their yaw frames; FAR_M ahead where ``active`` (N, K) is off."""
+    rel = _to_yaw_frame(center_w - pos_w[:, None, :], yaw_rad)
+    return torch.where(active[..., None], rel, torch.full_like(rel, FAR_M))
 
 
-def unpack(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The inverse of pack: goal_b, clearance_m, path_b."""
-    return obs[:, 0:2], obs[:, 2], obs[:, HEAD_DIM:].reshape(obs.shape[0], -1, 2)
+def pack(goal_b: torch.Tensor, clearance_m: torch.Tensor, path_b: torch.Tensor,
+         moving_b: torch.Tensor) -> torch.Tensor:
+    """(N, HEAD_DIM + 2 K + 2 P) from goal_b (N, 2), clearance_m (N,), path_b (N, P, 2) and the moving obstacles'
+    centres moving_b (N, K, 2); a clearance beyond the obstacles (+inf) is written as FAR_M."""
+    k = torch.full_like(clearance_m, float(moving_b.shape[1]))
+    return torch.cat([goal_b, clearance_m.clamp(max=FAR_M)[:, None], k[:, None], moving_b.flatten(1),
+                      path_b.flatten(1)], dim=1)
+
+
+def unpack(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The inverse of pack: goal_b, clearance_m, path_b, moving_b."""
+    k = int(obs[0, 3]) if obs.shape[0] else 0  # the same in every row: the env's slot count
+    n, split = obs.shape[0], HEAD_DIM + 2 * k
+    return obs[:, 0:2], obs[:, 2], obs[:, split:].reshape(n, -1, 2), obs[:, HEAD_DIM:split].reshape(n, k, 2)
 
 
 class GuidanceExpertModel(ExpertTeacher):
@@ -47,8 +63,8 @@ class GuidanceExpertModel(ExpertTeacher):
     check = staticmethod(check_cfg)
 
     def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
-        goal_b, clearance_m, path_b = unpack(obs[EXPERT_GROUP])
-        return follow_command(path_b, goal_b, clearance_m, self.cfg)
+        goal_b, clearance_m, path_b, moving_b = unpack(obs[EXPERT_GROUP])
+        return follow_command(path_b, goal_b, clearance_m, self.cfg, moving_b)
 
 
 def nav_expert_observation(env) -> torch.Tensor:
@@ -63,7 +79,9 @@ def nav_expert_observation(env) -> torch.Tensor:
                                      num) - spawn[ids, None, :]
     path_w = torch.where(env.guidance_on[:, None, None], path_w, env.goal_w[:, None, :])
     clearance = env.layout.footprint_gaps(pos).amin(dim=1)
-    return pack(env.goal_b(), clearance, _to_yaw_frame(path_w - pos[:, None, :], b.base_yaw_rad))
+    slots = env.dynamic_slots
+    moving = moving_in_yaw_frame(env.layout.center_xy_m[:, slots], env.layout.kind[:, slots] >= 0, pos, b.base_yaw_rad)
+    return pack(env.goal_b(), clearance, _to_yaw_frame(path_w - pos[:, None, :], b.base_yaw_rad), moving)
 
 
 class MapExpertNav(Policy):
@@ -97,7 +115,10 @@ class MapExpertNav(Policy):
         n, t = self.targets_w.shape[:2]
         target = (self.targets_w - goal_w[:, None, :]).norm(dim=-1).argmin(dim=1)  # the field of the current goal
         path_w = path_ahead(self.field, torch.arange(n) * t + target, pos, goal_w, self.path_points)
-        return follow_command(_to_yaw_frame(path_w - pos[:, None, :], yaw), proprio[:, 6:8], w.clearance, self.cfg)
+        lay = w.layout
+        moving = moving_in_yaw_frame(lay.center_xy_m[:, w.moving_slots], lay.kind[:, w.moving_slots] >= 0, pos, yaw)
+        return follow_command(_to_yaw_frame(path_w - pos[:, None, :], yaw), proprio[:, 6:8], w.clearance, self.cfg,
+                              moving)
 
 
 def check_servable(scenario: str, mesh_scene: str, label: str) -> None:

@@ -12,7 +12,7 @@ from reasan.errors import ReasanError
 from reasan.eval.scenarios import run_scenario
 from reasan.eval.systems import EXPERT, EXPERT_CBF, EXPERT_DIRECT, EXPERT_PREDICTIVE, ScenarioCfg, make_systems
 from reasan.experts.guidance import GuidanceExpertCfg
-from reasan.experts.nav_expert import GuidanceExpertModel, unpack
+from reasan.experts.nav_expert import FAR_M, HEAD_DIM, GuidanceExpertModel, unpack
 from reasan.paths import MODELS_DIR
 from reasan.tasks.nav import MAZE, NavEnv, NavEnvCfg
 
@@ -34,12 +34,19 @@ def test_expert_group_follows_the_env_guidance(shield):
     cfg = NavEnvCfg(num_envs=4, backend="cpu", sim_device="cpu", num_threads=1, shield_model=str(shield),
                     expert_obs=True)
     cfg.scene.scatter_bank_size = cfg.scene.maze_bank_size = cfg.scene.pairs_per_layout = 2
+    cfg.curriculum.fixed_level, cfg.curriculum.no_dynamic_prob = 3, 0.0  # 3 ping-pong obstacles in Scatter worlds
     env = NavEnv(cfg)
     obs = env.reset()
-    assert obs["expert"].shape == (4, 3 + 2 * cfg.expert_path_points)
-    goal_b, clearance, _ = unpack(obs["expert"])
-    assert torch.allclose(goal_b, obs["proprio"][:, 6:8])
+    slots = int(env.dynamic_slots.numel())
+    assert obs["expert"].shape == (4, HEAD_DIM + 2 * slots + 2 * cfg.expert_path_points)
+    goal_b, clearance, path_b, moving_b = unpack(obs["expert"])
+    assert torch.allclose(goal_b, obs["proprio"][:, 6:8]) and path_b.shape == (4, cfg.expert_path_points, 2)
     assert torch.allclose(clearance, env.layout.footprint_gaps(env.body.base_pos_w[:, :2]).amin(1))
+    # the moving obstacles where the layout has them (robot at the origin, yaw frame), FAR_M in empty slots
+    active = env.layout.kind[:, env.dynamic_slots] >= 0
+    assert moving_b.shape == (4, slots, 2) and bool(active.any()) and bool((moving_b[~active] == FAR_M).all())
+    dist_m = (env.layout.center_xy_m[:, env.dynamic_slots] - env.body.base_pos_w[:, None, :2]).norm(dim=-1)
+    assert torch.allclose(moving_b.norm(dim=-1)[active], dist_m[active], atol=1e-5)
     teacher = GuidanceExpertModel(obs, {"teacher": ["expert"]}, "teacher", 3, **vars(GuidanceExpertCfg()))
     command = teacher(obs)
     yaw = env.body.base_yaw_rad
