@@ -125,7 +125,8 @@ def print_update(r: dict) -> None:
     p = r["ppo"]
     print(f"loco PPO iteration, {r['num_envs']} envs on {r['backend']} physics, learner on {r['device']} ({r['gpu']}); "
           f"{p['epochs']} epochs x {p['mini_batches']} mini-batches of {p['steps_per_env']} steps, tf32 {p['tf32']}, "
-          f"bf16 {p['mixed_precision']}, mini-batches laid out once per update {r['sync_free_batches']}, fused Adam {r['fused_adam']}")
+          f"bf16 {p['mixed_precision']}, mini-batches laid out once per update {r['sync_free_batches']}, "
+          f"fused Adam {r['fused_adam']}")
     print(f"iteration {r['iteration_ms']:.1f} ms = {r['env_steps_per_s']:,.0f} env-steps/s with the update")
     print(f"under the profiler: iteration {r['profiled_iteration_ms']:.1f} ms; "
           + ", ".join(f"{k} {v:.1f} ms" for k, v in r["phases_ms"].items()))
