@@ -98,7 +98,7 @@ class KinematicSim:
         """Place the given worlds' robots at rest."""
         self.pos_xy_w[world_ids] = pos_xy_w.to(self.pos_xy_w)
         self.yaw_rad[world_ids] = yaw_rad.to(self.yaw_rad)
-        self.vel_b[world_ids] = 0.0
+        self.vel_b.index_fill_(0, world_ids, 0.0)
 
     def steady_state(self, command: torch.Tensor) -> torch.Tensor:
         """(N, 3) velocity each world settles at under a held command (N, 3) (already clamped to loco limits)."""

@@ -169,7 +169,7 @@ class WarpSim(BatchedSim):
 
     def reset(self, world_ids: torch.Tensor) -> None:
         mask = torch.zeros(self.num_worlds, dtype=torch.bool, device=self.device)
-        mask[world_ids.to(self.device)] = True
+        mask.index_fill_(0, world_ids.to(self.device), True)
         with wp.ScopedDevice(self._wp_device):
             mjw.reset_data(self._m, self._d, reset=wp.from_torch(mask))
         self.contact_force_max_n[mask] = 0.0

@@ -145,5 +145,5 @@ class BatchedEnv(VecEnv, abc.ABC):
             log[f"/episode_reward/{name}"] = (sums[env_ids] / episode_s).mean()
         log.update(self._reset_envs(env_ids))  # the task still sees the ended episodes' sums and lengths
         for sums in self._episode_sums.values():
-            sums[env_ids] = 0.0
-        self.episode_length_buf[env_ids] = 0
+            sums.index_fill_(0, env_ids, 0.0)
+        self.episode_length_buf.index_fill_(0, env_ids, 0)

@@ -247,7 +247,7 @@ class LocoEnv(BatchedEnv):
         joint_pos = torch.maximum(torch.minimum(self.default_joint_pos * scale, self.soft_limits[:, 1]), self.soft_limits[:, 0])
         qpos[:, self._qpos_idx] = joint_pos.to(qpos)
         sim.qpos[env_ids] = qpos
-        sim.qvel[env_ids] = 0.0
+        sim.qvel.index_fill_(0, env_ids, 0.0)
         if dr.enabled:
             wrench = sim.xfrc_applied[env_ids]
             wrench[:, self._base_body, 0:3] = self._rand(-dr.external_force_n, dr.external_force_n, (k, 3)).to(wrench)
@@ -256,8 +256,8 @@ class LocoEnv(BatchedEnv):
         sim.forward(env_ids)
         self.spawn_xy[env_ids] = spawn_xy
         for buf in (self.actions, self.prev_actions, self.air_time_s, self.last_air_time_s, self.peak_swing_height_m):
-            buf[env_ids] = 0.0
-        self.first_contact[env_ids] = False
+            buf.index_fill_(0, env_ids, 0.0)
+        self.first_contact.index_fill_(0, env_ids, False)
         self._refresh_kinematics()
 
     def _spawn_ground(self, env_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

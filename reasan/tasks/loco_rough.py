@@ -60,7 +60,7 @@ class LocoRoughEnv(LocoEnv):
     def _demoted(self, env_ids: torch.Tensor, walked_m: torch.Tensor) -> torch.Tensor:
         down = super()._demoted(env_ids, walked_m)
         fell = self._died[env_ids]
-        self._died[env_ids] = False  # a fall counts at the reset it caused, not at a later one
+        self._died.index_fill_(0, env_ids, False)  # a fall counts at the reset it caused, not at a later one
         return down | fell if self.cfg.demote_on_fall else down
 
     def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float]:

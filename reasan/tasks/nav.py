@@ -349,7 +349,7 @@ class NavEnv(BatchedEnv, RaySensing):
             self.entry[ids] = entry
             self.spawn_xy[ids] = spawn
             self.goal_w[ids] = bank.goal_xy[entry] - spawn + self._rand(-sc.goal_jitter_m, sc.goal_jitter_m, (m, 2))
-        self.guidance_on[env_ids] = True
+        self.guidance_on.index_fill_(0, env_ids, True)
         hold = None
         if cur.hold_prob > 0.0:  # drawn only then, so that runs without Hold episodes keep their random stream
             hold = (torch.rand(k, generator=self.generator, device=dev) < cur.hold_prob) & (
@@ -383,7 +383,7 @@ class NavEnv(BatchedEnv, RaySensing):
         self.body.reset(env_ids, self._rand(-math.pi, math.pi, (k,)))
         self.body.write_obstacles(env_ids, self._pool_layout(env_ids))  # after the reset (it restores mocap poses)
         for buf in (self.actions, self.prev_actions, self.prev_prev_actions):
-            buf[env_ids] = 0.0
+            buf.index_fill_(0, env_ids, 0.0)
         start = self.goal_w[env_ids].norm(dim=1)  # the robot stands at the origin
         self.start_dist[env_ids] = start
         self.dist[env_ids] = start
@@ -429,10 +429,10 @@ class NavEnv(BatchedEnv, RaySensing):
         ids = torch.arange(self.num_envs, device=self.device) if world_ids is None else \
             torch.as_tensor(world_ids, dtype=torch.long, device=self.device).reshape(-1)
         self.goal_w[ids] = torch.as_tensor(goal_xy_w, dtype=torch.float32, device=self.device).reshape(-1, 2)
-        self.guidance_on[ids] = False
+        self.guidance_on.index_fill_(0, ids, False)
         d = (self.goal_w[ids] - self.body.base_pos_w[ids, :2]).norm(dim=1)
         self.start_dist[ids], self.dist[ids], self.prev_dist[ids] = d, d, d
-        self.guide_w[ids] = 0.0
+        self.guide_w.index_fill_(0, ids, 0.0)
         self._obs = self._observations()
         return self._obs
 

@@ -307,7 +307,7 @@ class ShieldEnv(BatchedEnv, RaySensing):
         self.body.reset(env_ids, self._rand(-math.pi, math.pi, (k,)))
         self.body.write_obstacles(env_ids, lay.select(env_ids))  # after the reset, which restores the model's mocap poses
         for buf in (self.actions, self.prev_actions, self.prev_prev_actions):
-            buf[env_ids] = 0.0
+            buf.index_fill_(0, env_ids, 0.0)
         self._resample_commands(env_ids)
         self._cast(env_ids)
         log["/curriculum/mean_dynamic_obstacles"] = float(active.float().mean())

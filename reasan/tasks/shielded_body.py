@@ -149,8 +149,8 @@ class ShieldedBody(Body):
     def reset(self, world_ids, yaw_rad):
         self.inner.reset(world_ids, yaw_rad)
         self.shield.reset(world_ids)
-        self.nav_command[world_ids] = 0.0
-        self.shield_action[world_ids] = 0.0
+        self.nav_command.index_fill_(0, world_ids, 0.0)
+        self.shield_action.index_fill_(0, world_ids, 0.0)
 
     def step(self, command):
         self.nav_command.copy_(command)

@@ -81,14 +81,17 @@ def check_compatible(infos: dict, expected: dict, path: Path) -> None:
 
 def mean_logs(logs: dict[str, list]) -> dict[str, float]:
     """Each key's mean over the iteration's steps. The env logs 0-d device tensors (or floats) so that its step
-    never waits for the device; here they are read back in one transfer."""
-    tensors = [v for vs in logs.values() for v in vs if isinstance(v, torch.Tensor)]
-    if not tensors:
-        return {k: sum(float(v) for v in vs) / len(vs) for k, vs in logs.items()}
-    device = tensors[0].device
-    means = torch.stack([torch.stack([torch.as_tensor(v, dtype=torch.float32, device=device) for v in vs]).mean()
-                         for vs in logs.values()])
-    return dict(zip(logs, means.tolist()))
+    never waits for the device; here the tensors are read back in one transfer, and the floats never go to the
+    device (each would be a synchronous host-to-device copy)."""
+    sums = {k: sum(float(v) for v in vs if not isinstance(v, torch.Tensor)) for k, vs in logs.items()}
+    on_device = {k: [v for v in vs if isinstance(v, torch.Tensor)] for k, vs in logs.items()}
+    on_device = {k: vs for k, vs in on_device.items() if vs}
+    if on_device:
+        device = next(iter(on_device.values()))[0].device
+        totals = torch.stack([torch.stack([v.to(device, torch.float32) for v in vs]).sum() for vs in on_device.values()])
+        for k, total in zip(on_device, totals.tolist()):
+            sums[k] += total
+    return {k: sums[k] / len(vs) for k, vs in logs.items()}
 
 
 def fused_adam(adam: torch.optim.Adam) -> torch.optim.Adam:
@@ -111,6 +114,9 @@ class Trainer:
         if str(device).startswith("cuda"):
             torch.backends.cuda.matmul.allow_tf32 = agent_cfg.tf32
             torch.backends.cudnn.allow_tf32 = agent_cfg.tf32
+            # rsl-rl builds a torch Normal at every act and forward; its argument checks read a device bool back,
+            # a host sync each (88 per loco iteration). check_for_nan still guards the actions.
+            torch.distributions.Distribution.set_default_validate_args(False)
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints whole model reprs at construction
             self.runner = ReasanRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
         self.alg = self.runner.alg
