@@ -224,15 +224,18 @@ class ScenarioWorlds:
         sc = self.scene
         if not sc.num_robot_slots:
             return
-        r = self.cfg.robots
         xy = self.inner.base_pos_w[:, :2].cpu() + sc.offset_xy  # scene frame
         yaw = self.inner.base_yaw_rad.cpu()
         slots = torch.arange(sc.num_static + sc.num_dynamic, self.layout.max_obstacles)
         for w in range(self.num_envs):
-            first = int(sc.group[w]) * r
-            others = [first + j for j in range(r) if first + j != w]
+            others = self.other_robots(w)
             self.layout.center_xy_m[w, slots] = xy[others] - sc.offset_xy[w]
             self.layout.yaw_rad[w, slots] = yaw[others]
+
+    def other_robots(self, world: int) -> list[int]:
+        """multirobot: the worlds of the other robots of this world's episode, in its robot slots' order."""
+        first = int(self.scene.group[world]) * self.cfg.robots
+        return [first + j for j in range(self.cfg.robots) if first + j != world]
 
     def _pool_layout(self) -> ObstacleLayout:
         lay, sc = self.layout, self.scene

@@ -60,6 +60,9 @@ class GuidanceExpertCfg:
     yield_speed_m_s: float = 0.6
     yield_corridor_m: float = 1.0
     """Half-width of the corridor ahead, about the travel direction, m."""
+    yield_closing_m_s: float = 0.3
+    """Only obstacles that come towards the robot along its travel direction faster than this count (those that
+    cross its way or lead it are the shield's)."""
     max_lateral_m_s: float = 1.0
     max_backward_m_s: float = 0.8
     """The velocity is scaled down (its direction kept) to these limits of the loco's comfortable box."""
@@ -134,11 +137,14 @@ def carrot(path_b: torch.Tensor, lookahead_m: float) -> torch.Tensor:
 
 
 def yield_cap(moving_b: torch.Tensor, travel: torch.Tensor, cfg: GuidanceExpertCfg) -> torch.Tensor:
-    """(N,) speed cap, m/s, from the moving obstacles' centres moving_b (N, K, 2) (yaw frame; far away where a slot
-    is empty) and the unit travel direction (N, 2): the nearest one ahead inside the corridor sets it."""
-    along = (moving_b * travel[:, None, :]).sum(-1)
-    across = (moving_b[..., 0] * travel[:, None, 1] - moving_b[..., 1] * travel[:, None, 0]).abs()
-    ahead = (along > 0.0) & (across < cfg.yield_corridor_m)
+    """(N,) speed cap, m/s, from the moving obstacles moving_b (N, K, 4) (centre, velocity; yaw frame; far away
+    where a slot is empty) and the unit travel direction (N, 2): the nearest one ahead inside the corridor that
+    comes towards the robot sets it."""
+    centre, vel = moving_b[..., :2], moving_b[..., 2:]
+    along = (centre * travel[:, None, :]).sum(-1)
+    across = (centre[..., 0] * travel[:, None, 1] - centre[..., 1] * travel[:, None, 0]).abs()
+    closing = -(vel * travel[:, None, :]).sum(-1)
+    ahead = (along > 0.0) & (across < cfg.yield_corridor_m) & (closing > cfg.yield_closing_m_s)
     nearest = torch.where(ahead, along, torch.full_like(along, math.inf)).amin(dim=1)
     ramp = ((nearest - cfg.yield_min_m) / (cfg.yield_range_m - cfg.yield_min_m)).clamp(0.0, 1.0)
     return cfg.yield_speed_m_s + (cfg.max_speed_m_s - cfg.yield_speed_m_s) * ramp
@@ -147,8 +153,8 @@ def yield_cap(moving_b: torch.Tensor, travel: torch.Tensor, cfg: GuidanceExpertC
 def follow_command(path_b: torch.Tensor, goal_b: torch.Tensor, clearance_m: torch.Tensor,
                    cfg: GuidanceExpertCfg, moving_b: torch.Tensor | None = None) -> torch.Tensor:
     """(N, 3) command (v_x, v_y, w_z) along the path path_b (N, P, 2) from the goal goal_b (N, 2) and the
-    clearance (N,), m, all in the robot's yaw frame (module docstring); moving_b (N, K, 2), the moving obstacles'
-    centres, for yield_range_m."""
+    clearance (N,), m, all in the robot's yaw frame (module docstring); moving_b (N, K, 4), the moving obstacles'
+    centres and velocities, for yield_range_m."""
     target = carrot(path_b, cfg.lookahead_m)
     reach = target.norm(dim=1)
     travel = target / reach.clamp(min=1e-6)[:, None]

@@ -19,7 +19,9 @@ from reasan.interface import NUM_RAYS
 
 HEAD_DIM = 4
 """goal (x, y) in the yaw frame, m (2); clearance, m (1); K, the number of moving-obstacle slots (1); then the K
-moving obstacles' centres and the path points, (x, y) in the yaw frame, m."""
+moving obstacles' centres (x, y, m) and velocities (v_x, v_y, m/s), and the path points (x, y, m), all in the yaw
+frame."""
+PER_MOVING = 4
 FAR_M = 1e3
 """Where the observation puts what is infinitely far (no obstacle; an empty moving slot): it must be finite."""
 
@@ -31,18 +33,21 @@ def _to_yaw_frame(xy_w: torch.Tensor, yaw_rad: torch.Tensor) -> torch.Tensor:
     return torch.stack([c * xy_w[..., 0] + s * xy_w[..., 1], -s * xy_w[..., 0] + c * xy_w[..., 1]], dim=-1)
 
 
-def moving_in_yaw_frame(center_w: torch.Tensor, active: torch.Tensor, pos_w: torch.Tensor,
+def moving_in_yaw_frame(center_w: torch.Tensor, vel_w: torch.Tensor, active: torch.Tensor, pos_w: torch.Tensor,
                         yaw_rad: torch.Tensor) -> torch.Tensor:
-    """(N, K, 2) the moving obstacles' centres center_w (N, K, 2) relative to the robots at pos_w (N, 2) with yaw
-    (N,), in their yaw frames; FAR_M ahead where ``active`` (N, K) is off."""
+    """(N, K, 4) the moving obstacles' centres center_w (N, K, 2) relative to the robots at pos_w (N, 2) with yaw
+    (N,) and their velocities vel_w (N, K, 2), in the robots' yaw frames; FAR_M ahead and still where ``active``
+    (N, K) is off."""
     rel = _to_yaw_frame(center_w - pos_w[:, None, :], yaw_rad)
-    return torch.where(active[..., None], rel, torch.full_like(rel, FAR_M))
+    moving = torch.cat([rel, _to_yaw_frame(vel_w, yaw_rad)], dim=-1)
+    far = torch.tensor([FAR_M, FAR_M, 0.0, 0.0], dtype=moving.dtype, device=moving.device)
+    return torch.where(active[..., None], moving, far)
 
 
 def pack(goal_b: torch.Tensor, clearance_m: torch.Tensor, path_b: torch.Tensor,
          moving_b: torch.Tensor) -> torch.Tensor:
-    """(N, HEAD_DIM + 2 K + 2 P) from goal_b (N, 2), clearance_m (N,), path_b (N, P, 2) and the moving obstacles'
-    centres moving_b (N, K, 2); a clearance beyond the obstacles (+inf) is written as FAR_M."""
+    """(N, HEAD_DIM + 4 K + 2 P) from goal_b (N, 2), clearance_m (N,), path_b (N, P, 2) and the moving obstacles
+    moving_b (N, K, 4); a clearance beyond the obstacles (+inf) is written as FAR_M."""
     k = torch.full_like(clearance_m, float(moving_b.shape[1]))
     return torch.cat([goal_b, clearance_m.clamp(max=FAR_M)[:, None], k[:, None], moving_b.flatten(1),
                       path_b.flatten(1)], dim=1)
@@ -51,8 +56,8 @@ def pack(goal_b: torch.Tensor, clearance_m: torch.Tensor, path_b: torch.Tensor,
 def unpack(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """The inverse of pack: goal_b, clearance_m, path_b, moving_b."""
     k = int(obs[0, 3]) if obs.shape[0] else 0  # the same in every row: the env's slot count
-    n, split = obs.shape[0], HEAD_DIM + 2 * k
-    return obs[:, 0:2], obs[:, 2], obs[:, split:].reshape(n, -1, 2), obs[:, HEAD_DIM:split].reshape(n, k, 2)
+    n, split = obs.shape[0], HEAD_DIM + PER_MOVING * k
+    return obs[:, 0:2], obs[:, 2], obs[:, split:].reshape(n, -1, 2), obs[:, HEAD_DIM:split].reshape(n, k, PER_MOVING)
 
 
 class GuidanceExpertModel(ExpertTeacher):
@@ -80,7 +85,8 @@ def nav_expert_observation(env) -> torch.Tensor:
     path_w = torch.where(env.guidance_on[:, None, None], path_w, env.goal_w[:, None, :])
     clearance = env.layout.footprint_gaps(pos).amin(dim=1)
     slots = env.dynamic_slots
-    moving = moving_in_yaw_frame(env.layout.center_xy_m[:, slots], env.layout.kind[:, slots] >= 0, pos, b.base_yaw_rad)
+    moving = moving_in_yaw_frame(env.layout.center_xy_m[:, slots], env.motion.velocity_xy, env.layout.kind[:, slots] >= 0,
+                                 pos, b.base_yaw_rad)
     return pack(env.goal_b(), clearance, _to_yaw_frame(path_w - pos[:, None, :], b.base_yaw_rad), moving)
 
 
@@ -116,9 +122,29 @@ class MapExpertNav(Policy):
         target = (self.targets_w - goal_w[:, None, :]).norm(dim=-1).argmin(dim=1)  # the field of the current goal
         path_w = path_ahead(self.field, torch.arange(n) * t + target, pos, goal_w, self.path_points)
         lay = w.layout
-        moving = moving_in_yaw_frame(lay.center_xy_m[:, w.moving_slots], lay.kind[:, w.moving_slots] >= 0, pos, yaw)
+        moving = moving_in_yaw_frame(lay.center_xy_m[:, w.moving_slots], self._moving_velocity_w(), 
+                                     lay.kind[:, w.moving_slots] >= 0, pos, yaw)
         return follow_command(_to_yaw_frame(path_w - pos[:, None, :], yaw), proprio[:, 6:8], w.clearance, self.cfg,
                               moving)
+
+    def _moving_velocity_w(self) -> torch.Tensor:
+        """(N, M, 2) world velocities of the scenario's moving slots: the shuttling obstacles, then the other
+        robots (their base velocity, turned by their yaw)."""
+        w, sc = self.worlds, self.worlds.scene
+        vel = torch.zeros(self.batch, len(w.moving_slots), 2)
+        if sc.num_dynamic:
+            vel[:, :sc.num_dynamic] = w.motion.velocity_xy
+        if sc.num_robot_slots:
+            robots_w = _yaw_rotate(w.inner.base_lin_vel_b[:, :2].cpu(), w.inner.base_yaw_rad.cpu())
+            for i in range(self.batch):
+                vel[i, sc.num_dynamic:] = robots_w[w.other_robots(i)]
+        return vel
+
+
+def _yaw_rotate(v_b: torch.Tensor, yaw_rad: torch.Tensor) -> torch.Tensor:
+    """(N, 2) yaw-frame vectors v_b (N, 2) in the world frame."""
+    c, s = torch.cos(yaw_rad), torch.sin(yaw_rad)
+    return torch.stack([c * v_b[:, 0] - s * v_b[:, 1], s * v_b[:, 0] + c * v_b[:, 1]], dim=1)
 
 
 def check_servable(scenario: str, mesh_scene: str, label: str) -> None:

@@ -59,19 +59,21 @@ def test_within_the_hold_radius_the_robot_comes_back_slowly(goal_m, speed_m_s):
     assert cmd[0].item() == pytest.approx(speed_m_s, abs=1e-5) and cmd[1].abs().item() < 1e-6
 
 
-def test_a_moving_obstacle_ahead_slows_the_robot_one_beside_the_corridor_does_not():
+def test_a_moving_obstacle_coming_at_the_robot_slows_it_one_beside_or_crossing_does_not():
     from dataclasses import replace
 
     cfg = replace(CFG, yield_range_m=3.0, yield_min_m=1.0, yield_speed_m_s=0.6, yield_corridor_m=1.0)
     path = torch.linspace(0.0, 8.0, 8)[None, :, None] * torch.tensor([1.0, 0.0])
     goal, clear = torch.tensor([[8.0, 0.0]]), torch.tensor([FAR_M])
     speed = lambda moving: follow_command(path, goal, clear, cfg, torch.tensor([moving]))[0, 0].item()  # noqa: E731
-    assert speed([[2.0, 0.3]]) == pytest.approx(0.6 + (cfg.max_speed_m_s - 0.6) * 0.5, abs=1e-5)  # halfway up the ramp
-    assert speed([[0.8, 0.0], [2.5, 0.0]]) == pytest.approx(0.6, abs=1e-5)  # the nearest one ahead sets it
-    assert speed([[2.0, 1.5]]) == pytest.approx(cfg.max_speed_m_s, abs=1e-5)  # beside the corridor
-    assert speed([[-1.0, 0.0]]) == pytest.approx(cfg.max_speed_m_s, abs=1e-5)  # behind
-    assert follow_command(path, goal, clear, CFG, torch.tensor([[[2.0, 0.0]]]))[0, 0].item() == pytest.approx(
-        CFG.max_speed_m_s, abs=1e-5)  # off by default
+    towards = (-1.0, 0.0)
+    assert speed([[2.0, 0.3, *towards]]) == pytest.approx(0.6 + (cfg.max_speed_m_s - 0.6) * 0.5, abs=1e-5)  # mid-ramp
+    assert speed([[0.8, 0.0, *towards], [2.5, 0.0, *towards]]) == pytest.approx(0.6, abs=1e-5)  # the nearest sets it
+    assert speed([[2.0, 1.5, *towards]]) == pytest.approx(cfg.max_speed_m_s, abs=1e-5)  # beside the corridor
+    assert speed([[-1.0, 0.0, 1.0, 0.0]]) == pytest.approx(cfg.max_speed_m_s, abs=1e-5)  # behind, catching up
+    assert speed([[2.0, 0.0, 0.0, 1.0]]) == pytest.approx(cfg.max_speed_m_s, abs=1e-5)  # crossing the way
+    assert follow_command(path, goal, clear, CFG, torch.tensor([[[2.0, 0.0, *towards]]]))[0, 0].item() == \
+        pytest.approx(CFG.max_speed_m_s, abs=1e-5)  # off by default
 
 
 def test_close_to_a_wall_slower():

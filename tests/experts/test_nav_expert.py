@@ -38,15 +38,17 @@ def test_expert_group_follows_the_env_guidance(shield):
     env = NavEnv(cfg)
     obs = env.reset()
     slots = int(env.dynamic_slots.numel())
-    assert obs["expert"].shape == (4, HEAD_DIM + 2 * slots + 2 * cfg.expert_path_points)
+    assert obs["expert"].shape == (4, HEAD_DIM + 4 * slots + 2 * cfg.expert_path_points)
     goal_b, clearance, path_b, moving_b = unpack(obs["expert"])
     assert torch.allclose(goal_b, obs["proprio"][:, 6:8]) and path_b.shape == (4, cfg.expert_path_points, 2)
     assert torch.allclose(clearance, env.layout.footprint_gaps(env.body.base_pos_w[:, :2]).amin(1))
     # the moving obstacles where the layout has them (robot at the origin, yaw frame), FAR_M in empty slots
     active = env.layout.kind[:, env.dynamic_slots] >= 0
-    assert moving_b.shape == (4, slots, 2) and bool(active.any()) and bool((moving_b[~active] == FAR_M).all())
+    assert moving_b.shape == (4, slots, 4) and bool(active.any()) and bool((moving_b[~active][:, :2] == FAR_M).all())
     dist_m = (env.layout.center_xy_m[:, env.dynamic_slots] - env.body.base_pos_w[:, None, :2]).norm(dim=-1)
-    assert torch.allclose(moving_b.norm(dim=-1)[active], dist_m[active], atol=1e-5)
+    assert torch.allclose(moving_b[..., :2].norm(dim=-1)[active], dist_m[active], atol=1e-5)
+    speed = env.motion.velocity_xy.norm(dim=-1)  # velocities turn with the yaw frame: their speed stays
+    assert torch.allclose(moving_b[..., 2:].norm(dim=-1)[active], speed[active], atol=1e-5)
     teacher = GuidanceExpertModel(obs, {"teacher": ["expert"]}, "teacher", 3, **vars(GuidanceExpertCfg()))
     command = teacher(obs)
     yaw = env.body.base_yaw_rad
