@@ -12,6 +12,9 @@ import torch
 
 PHASES = ("reasan.collect", "reasan.returns", "reasan.update")
 """torch.profiler.record_function labels of reasan.train.runner.Trainer.train."""
+COLLECT_PARTS = ("reasan.collect.act", "reasan.collect.env_step", "reasan.collect.store", "reasan.env.physics",
+                 "reasan.env.resets", "reasan.env.events", "reasan.env.observations")
+"""Sub-ranges of the collection (Trainer.train, BatchedEnv.step): where its host time goes."""
 SYNC_EVENTS = ("cudaStreamSynchronize", "cudaDeviceSynchronize", "cudaEventSynchronize")
 SCALAR_READS = ("aten::item", "aten::_local_scalar_dense")
 
@@ -114,6 +117,7 @@ def bench_update(num_envs: int, backend: str | None, device: str, threads: int, 
         "sync_free_batches": cfg.agent.sync_free_batches, "fused_adam": cfg.agent.fused_adam,
         "phases_ms": {name.split(".")[1]: total_ms(name) for name in PHASES},
         "phases_device_ms": {name.split(".")[1]: device_ms(name) for name in PHASES} if cuda else {},
+        "collect_parts_ms": {name.split(".", 1)[1]: total_ms(name) for name in COLLECT_PARTS},
         "host_syncs": count(SYNC_EVENTS), "scalar_reads": count(SCALAR_READS),
         "sync_sites": sync_sites,
         "top_ops": [{"name": e.key, "self_ms": getattr(e, self_key) / 1e3 / iterations, "calls": e.count / iterations}
@@ -130,6 +134,7 @@ def print_update(r: dict) -> None:
     print(f"iteration {r['iteration_ms']:.1f} ms = {r['env_steps_per_s']:,.0f} env-steps/s with the update")
     print(f"under the profiler: iteration {r['profiled_iteration_ms']:.1f} ms; "
           + ", ".join(f"{k} {v:.1f} ms" for k, v in r["phases_ms"].items()))
+    print("of the collection (host time): " + ", ".join(f"{k} {v:.1f} ms" for k, v in r["collect_parts_ms"].items()))
     if r["phases_device_ms"]:
         print("device time in those phases: " + ", ".join(f"{k} {v:.1f} ms" for k, v in r["phases_device_ms"].items()))
     print(f"per iteration: {r['host_syncs']:.0f} host syncs (stream/device/event synchronize), "

@@ -10,6 +10,7 @@ import abc
 import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
+from torch.profiler import record_function
 
 from reasan.sim import BatchedSim
 
@@ -106,7 +107,8 @@ class BatchedEnv(VecEnv, abc.ABC):
             return self._step(actions)
 
     def _step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        unstable = self._apply_actions(actions)
+        with record_function("reasan.env.physics"):  # ranges for reasan-bench update's profile
+            unstable = self._apply_actions(actions)
         self.episode_length_buf += 1
         self._update_state()
 
@@ -132,11 +134,14 @@ class BatchedEnv(VecEnv, abc.ABC):
             for name, flag in reasons.items():
                 log[f"/termination/{name}"] = (flag & terminated)[env_ids].float().sum() / ended
             log["/termination/time_out"] = (time_outs & ~unstable)[env_ids].float().sum() / ended
-            self._reset_and_log(env_ids, log)
+            with record_function("reasan.env.resets"):
+                self._reset_and_log(env_ids, log)
         self._unstable_count = self._unstable_count + unstable.sum()  # a new tensor: earlier logs keep their value
         log["/sim/unstable_resets_total"] = self._unstable_count.float()
-        self._step_events()
-        self._obs = self._observations()
+        with record_function("reasan.env.events"):
+            self._step_events()
+        with record_function("reasan.env.observations"):
+            self._obs = self._observations()
         return self._obs, reward, dones, extras
 
     def _reset_and_log(self, env_ids: torch.Tensor, log: dict) -> None:

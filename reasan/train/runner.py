@@ -199,12 +199,15 @@ class Trainer:
                 frozen_actor = self._freeze_actor(it)
                 with torch.inference_mode(), record_function("reasan.collect"):
                     for _ in range(steps):
-                        actions = alg.act(obs)
+                        with record_function("reasan.collect.act"):
+                            actions = alg.act(obs)
                         if expert_drives:  # DAgger warm-up: the teacher's labels drive
                             actions = alg.transition.privileged_actions
-                        obs, rew, dones, extras = env.step(actions.to(env.device))
+                        with record_function("reasan.collect.env_step"):
+                            obs, rew, dones, extras = env.step(actions.to(env.device))
                         obs, rew, dones = obs.to(self.device), rew.to(self.device), dones.to(self.device)
-                        alg.process_env_step(obs, rew, dones, extras)
+                        with record_function("reasan.collect.store"):
+                            alg.process_env_step(obs, rew, dones, extras)
                         cur_reward += rew
                         cur_length += 1
                         # episode returns stay on the device until the iteration ends: no host sync per step

@@ -13,6 +13,10 @@ def test_update_profile_has_phases_and_operators():
     assert r["ppo"]["epochs"] == 1 and r["ppo"]["mini_batches"] == 2
     assert r["scalar_reads"] > 0  # PPO reads its losses with .item(): the profile must see them
     assert r["top_ops"] and all(op["calls"] > 0 for op in r["top_ops"])
+    parts = r["collect_parts_ms"]  # the collection's sub-ranges nest inside it
+    assert parts["env.physics"] > 0.0 and parts["collect.act"] > 0.0
+    assert parts["collect.act"] + parts["collect.env_step"] <= phases["collect"] + 1e-6
+    assert parts["env.physics"] <= parts["collect.env_step"] + 1e-6
 
 
 def test_update_cli_prints_and_writes(tmp_path, capsys):
