@@ -91,8 +91,11 @@ def run_shield_scenarios(args) -> dict:
     policies = shield_eval.make_rows((args.modules or "rea,pass-through").split(","), args.episodes,
                                      args.shield or MODELS_DIR / "shield", loco)
     args.loco, args.shield = loco, args.shield or MODELS_DIR / "shield"  # recorded in --out
+    if args.video is not None and args.fidelity != "physics":
+        raise ReasanError("--video renders CPU MuJoCo; drop it or use --fidelity physics")
     bench = shield_eval.ShieldBenchCfg(episodes=args.episodes, seeds=tuple(range(args.seed, args.seed + args.seeds)),
-                                       loco_model=str(loco))
+                                       loco_model=str(loco), fidelity=args.fidelity)
+    shield_eval.check_bench(bench)
     recorder = None
     if args.video is not None:
         from reasan.eval import captions
@@ -210,6 +213,9 @@ def main(argv=None) -> None:
                                                               "folder or exported folder; default models/shield)")
     p.add_argument("--loco", type=Path, default=None, help="shield scenarios: the frozen loco model under the shield "
                                                             "(default models/loco)")
+    p.add_argument("--fidelity", default="physics", choices=("physics", "kinematic"),
+                   help="shield scenarios: CPU MuJoCo with the frozen loco (default) or the kinematic training "
+                        "fidelity (the loco's fitted response)")
     p.add_argument("--nav", type=Path, default=None, help="REASAN: nav model (default models/nav)")
     p.add_argument("--estimator", type=Path, default=None, help="--rays estimator: estimator (.onnx, estimator.pt, a "
                                                                  "checkpoint or folder; default models/estimator)")

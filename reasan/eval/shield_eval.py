@@ -1,6 +1,7 @@
 """Safety-shield benchmark in CPU MuJoCo: the frozen loco policy walks the Go2 under the shield's output
 (ShieldEnv, fidelity "physics", domain randomisation on, seeded), for a trained shield ("REA") and the
-pass-through baseline (output = input command). Three scenarios, every episode a parallel world of one env:
+pass-through baseline (output = input command); ``fidelity="kinematic"`` runs the same scenarios in the training
+fidelity instead. Three scenarios, every episode a parallel world of one env:
 
 - herding: zero input command, no static obstacles, one SoftChase cylinder (r 0.3 m) at exactly 1.0 m/s
   starting 3-4 m away at a random bearing, aimed at the robot; a trial succeeds when no undesired body
@@ -36,6 +37,7 @@ from reasan.progress import bar, sim_bar
 from reasan.policies.frozen import load_frozen
 from reasan.scene.motion import MotionCfg
 from reasan.tasks.bodies import loco_policy_path
+from reasan.tasks.ray_task import FIDELITIES
 from reasan.tasks.shield import PROPRIO_DIM, ShieldEnv, ShieldEnvCfg
 from reasan.interface import NUM_RAYS
 from reasan.paths import MODELS_DIR
@@ -72,6 +74,9 @@ class ShieldBenchCfg:
     softchase_speed_m_s: tuple[float, float] = (0.5, 1.5)
     softchase_returning: bool = False
     free_s: float = 10.0
+    fidelity: str = "physics"
+    """physics (CPU MuJoCo, the frozen loco walks) or kinematic (the training fidelity: the loco's fitted response
+    moves the body), to tell what a shield learned from what the loco makes of it."""
 
 
 class PassThrough(Policy):
@@ -148,9 +153,16 @@ def check_loco(loco_model: str | Path) -> None:
     check_model(loco_policy_path(Path(loco_model)), "loco", "the shield benchmark's loco")
 
 
+def check_bench(bench: ShieldBenchCfg) -> None:
+    """One-line ReasanError for a fidelity the benchmark does not know or a loco model it cannot use."""
+    if bench.fidelity not in FIDELITIES:
+        raise ReasanError(f"shield benchmark fidelity {bench.fidelity!r}; valid: {', '.join(FIDELITIES)}")
+    check_loco(bench.loco_model)
+
+
 # -- scenario env configs ------------------------------------------------------------------------------
-def _physics_cfg(bench: ShieldBenchCfg, seed: int, duration_s: float) -> ShieldEnvCfg:
-    cfg = ShieldEnvCfg(num_envs=bench.episodes, seed=seed, fidelity="physics", backend="cpu", sim_device="cpu",
+def _scenario_cfg(bench: ShieldBenchCfg, seed: int, duration_s: float) -> ShieldEnvCfg:
+    cfg = ShieldEnvCfg(num_envs=bench.episodes, seed=seed, fidelity=bench.fidelity, backend="cpu", sim_device="cpu",
                        num_threads=bench.num_threads, domain_rand=bench.domain_rand, loco_model=str(bench.loco_model))
     cfg.episode_length_s = duration_s + 1.0  # no timeout reset inside the measured window
     cfg.scene.bank_size = min(cfg.scene.bank_size, max(bench.episodes, 8))
@@ -158,7 +170,7 @@ def _physics_cfg(bench: ShieldBenchCfg, seed: int, duration_s: float) -> ShieldE
 
 
 def herding_env_cfg(bench: ShieldBenchCfg, seed: int) -> ShieldEnvCfg:
-    cfg = _physics_cfg(bench, seed, bench.herding_s)
+    cfg = _scenario_cfg(bench, seed, bench.herding_s)
     cfg.stage = 2
     cfg.commands.returning_fraction = 0.0
     cfg.curriculum.fixed_level = bench.herding_level
@@ -172,7 +184,7 @@ def herding_env_cfg(bench: ShieldBenchCfg, seed: int) -> ShieldEnvCfg:
 
 
 def softchase_env_cfg(bench: ShieldBenchCfg, seed: int) -> ShieldEnvCfg:
-    cfg = _physics_cfg(bench, seed, bench.softchase_s)
+    cfg = _scenario_cfg(bench, seed, bench.softchase_s)
     cfg.stage = 2
     if not bench.softchase_returning:
         cfg.commands.returning_fraction = 0.0
@@ -183,7 +195,7 @@ def softchase_env_cfg(bench: ShieldBenchCfg, seed: int) -> ShieldEnvCfg:
 
 
 def free_space_env_cfg(bench: ShieldBenchCfg, seed: int) -> ShieldEnvCfg:
-    cfg = _physics_cfg(bench, seed, bench.free_s)
+    cfg = _scenario_cfg(bench, seed, bench.free_s)
     cfg.stage = 1  # no moving obstacles, no returning commands
     cfg.scene.static_obstacles = False
     cfg.curriculum.no_obstacle_prob = 1.0  # the training's obstacle-free episodes (their command statistics)
@@ -304,7 +316,7 @@ def _bound(env: ShieldEnv, shield: Policy) -> ShieldEnv:
 def run_scenario(name: str, shield: Policy, bench: ShieldBenchCfg, seed: int,
                  frame_callback: Callable | None = None) -> dict[str, float]:
     """One scenario, one seed, one policy -> its metrics."""
-    check_loco(bench.loco_model)
+    check_bench(bench)
     if name == "herding":
         env = _bound(ShieldEnv(herding_env_cfg(bench, seed)), shield)
         r = rollout(env, shield, bench.herding_s, hold_commands=torch.zeros(env.num_envs, 3),
@@ -324,7 +336,7 @@ def run_benchmark(shields: dict[str, Policy], bench: ShieldBenchCfg, scenarios=S
     """{"config": ..., scenario: {policy label: {metric: {"mean", "std", "per_seed"}}}} (JSON-able).
 
     ``frame_callback(env)`` (video) runs on every step of the first policy's first seed of each scenario."""
-    check_loco(bench.loco_model)
+    check_bench(bench)
     config = json.loads(json.dumps(asdict(bench)))  # tuples -> lists: the dict equals its JSON round trip
     results: dict = {"config": {**config, "policies": list(shields), "scenarios": list(scenarios)}}
     with bar(len(scenarios) * len(shields) * len(bench.seeds), "shield benchmark", unit="run") as runs:
@@ -362,7 +374,8 @@ def format_results(results: dict) -> str:
     cfg = results["config"]
     seeds = cfg["seeds"]
     title = (f"shield benchmark: {cfg['episodes']} episodes x {len(seeds)} seed(s) {seeds}, mean ± std over seeds "
-             f"(CPU MuJoCo, domain randomisation {'on' if cfg['domain_rand'] else 'off'})")
+             + (f"(CPU MuJoCo, domain randomisation {'on' if cfg['domain_rand'] else 'off'})"
+                if cfg.get("fidelity", "physics") == "physics" else "(kinematic fidelity: the loco's fitted response)"))
     table = metrics.format_table(rows, labels, title)
     unstable = {f"{scen}/{lab}": results[scen][lab]["unstable_episodes"]["mean"] * len(seeds)
                 for scen in SCENARIOS if scen in results for lab in labels}

@@ -171,3 +171,21 @@ def test_the_filter_rows_dodge_the_herding_chaser():
     for label, policy in rows.items():
         m = run_scenario("herding", policy, bench(), seed=0)
         assert m["collision_free_percent"] >= 75.0, label  # pass-through: 0 % (test_herding)
+
+
+def test_kinematic_fidelity_runs_the_same_scenarios():
+    """The training fidelity: the chaser still catches pass-through and the barrier filter still dodges it."""
+    kin = bench(fidelity="kinematic")
+    rows = shield_eval.make_rows(["pass-through", "cbf"], N, None, LOCO)
+    assert run_scenario("herding", rows[shield_eval.PASS_THROUGH], kin, seed=0)["collision_free_percent"] <= 25.0
+    assert run_scenario("herding", rows[shield_eval.CBF], kin, seed=0)["collision_free_percent"] >= 75.0
+    results = shield_eval.run_benchmark({"A": PassThrough(2)}, bench(episodes=2, fidelity="kinematic", free_s=0.5),
+                                        scenarios=("free_space",))
+    assert "kinematic fidelity" in shield_eval.format_results(results) and results["config"]["fidelity"] == "kinematic"
+    with pytest.raises(ReasanError, match="fidelity 'rigid'; valid: kinematic, physics"):
+        run_scenario("herding", PassThrough(N), bench(fidelity="rigid"), seed=0)
+
+
+def test_play_kinematic_video_is_refused(cli_error, tmp_path):
+    msg = cli_error(play_cli.main, ["herding", "--fidelity", "kinematic", "--video", str(tmp_path / "v.mp4")])
+    assert "--video renders CPU MuJoCo" in msg and "--fidelity physics" in msg
