@@ -123,8 +123,15 @@ class WarpSim(BatchedSim):
         self.applied_torque, self.contact_force_max_n = t(self._torque), t(self._force_max)
         self._overflow = t(d.overflow)
         self._fields = {name: t(getattr(self._m, name)) for name in PER_WORLD_MODEL_FIELDS}
+        with wp.ScopedDevice(self._wp_device):
+            self._reset_mask = wp.zeros(num_worlds, dtype=wp.bool)  # one buffer: a captured reset reads it
+        self._reset_mask_t = t(self._reset_mask)
         self._graph_key = None
         self._graph = None
+        self.use_graphs = self.device.type == "cuda"
+        """Replay reset and forward as CUDA graphs: launched one kernel at a time, mujoco_warp's Python side costs
+        several ms of host time per call, every env step at thousands of worlds (resets are that frequent)."""
+        self._graphs: dict[str, object] = {}
 
     def _launch_substeps(self, nsubsteps: int, contact_history: int) -> None:
         n_j = len(self.joints.qpos_index)
@@ -167,17 +174,31 @@ class WarpSim(BatchedSim):
         finite = torch.isfinite(self.qpos).all(dim=1) & torch.isfinite(self.qvel).all(dim=1)
         return overflow | ~finite
 
-    def reset(self, world_ids: torch.Tensor) -> None:
-        mask = torch.zeros(self.num_worlds, dtype=torch.bool, device=self.device)
-        mask.index_fill_(0, world_ids.to(self.device), True)
+    def _run(self, name: str, launch) -> None:
+        """``launch()`` on this sim's device; with use_graphs, as a CUDA graph captured at its first call (launched
+        once before the capture, which records launches and cannot compile: only for launches that may repeat)."""
         with wp.ScopedDevice(self._wp_device):
-            mjw.reset_data(self._m, self._d, reset=wp.from_torch(mask))
-        self.contact_force_max_n[mask] = 0.0
-        self.applied_torque[mask] = 0.0
+            if not self.use_graphs:
+                launch()
+                return
+            graph = self._graphs.get(name)
+            if graph is None:
+                launch()
+                with wp.ScopedCapture() as capture:
+                    launch()
+                graph = self._graphs[name] = capture.graph
+            wp.capture_launch(graph)
+
+    def reset(self, world_ids: torch.Tensor) -> None:
+        mask = self._reset_mask_t
+        mask.zero_()
+        mask.index_fill_(0, world_ids.to(self.device), True)
+        self._run("reset", lambda: mjw.reset_data(self._m, self._d, reset=self._reset_mask))  # resetting twice is once
+        self.contact_force_max_n.masked_fill_(mask[:, None], 0.0)  # a boolean index would wait for the device
+        self.applied_torque.masked_fill_(mask[:, None], 0.0)
 
     def forward(self, world_ids: torch.Tensor | None = None) -> None:
-        with wp.ScopedDevice(self._wp_device):
-            mjw.forward(self._m, self._d)  # all worlds: a subset would cost a host round trip
+        self._run("forward", lambda: mjw.forward(self._m, self._d))  # all worlds: a subset would cost a host round trip
 
     def model_field(self, name: str) -> torch.Tensor:
         if name not in self._fields:

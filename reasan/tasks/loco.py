@@ -226,7 +226,7 @@ class LocoEnv(BatchedEnv):
         return total
 
     # -- resets and events ---------------------------------------------------------------------------
-    def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float]:
+    def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float | torch.Tensor]:
         log = self._update_levels(env_ids) | self._update_command_ranges(env_ids)
         self.reset_robots(env_ids, self._rand(-math.pi, math.pi, (int(env_ids.numel()),)))
         self._resample_commands(env_ids)
@@ -273,7 +273,7 @@ class LocoEnv(BatchedEnv):
         self._refresh_kinematics()
         return unstable
 
-    def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float]:
+    def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float | torch.Tensor]:
         cur = self.cfg.curriculum
         walked = torch.linalg.vector_norm(self.base_pos_w[env_ids, :2] - self.spawn_xy[env_ids], dim=1)
         down = self._demoted(env_ids, walked)
@@ -281,8 +281,9 @@ class LocoEnv(BatchedEnv):
         beyond = level >= cur.num_levels
         random_level = torch.randint(0, cur.num_levels, level.shape, generator=self.generator, device=self.device)
         self.levels[env_ids] = torch.where(beyond, random_level, level.clamp(min=0))
-        mean_level = float(self.levels.float().mean())
-        self.gait_terms_on = self.gait_terms_on or mean_level >= cur.gait_switch_mean_level
+        mean_level = self.levels.float().mean()
+        if not self.gait_terms_on:  # a host read at each reset until the switch, none after it
+            self.gait_terms_on = float(mean_level) >= cur.gait_switch_mean_level
         return {"/curriculum/mean_level": mean_level, "/curriculum/gait_terms_on": float(self.gait_terms_on)}
 
     def _demoted(self, env_ids: torch.Tensor, walked_m: torch.Tensor) -> torch.Tensor:
@@ -294,7 +295,8 @@ class LocoEnv(BatchedEnv):
         cc, w = self.cfg.command_curriculum, self.cfg.rewards
         log = {"/curriculum/lin_range_fraction": self.lin_range_fraction,
                "/curriculum/yaw_range_fraction": self.yaw_range_fraction}
-        if not cc.enabled or self._curriculum_wait_s > 0.0 or "track_lin_vel_xy_exp" not in self._episode_sums:
+        if not cc.enabled or self._curriculum_wait_s > 0.0 or "track_lin_vel_xy_exp" not in self._episode_sums \
+                or (self.lin_range_fraction, self.yaw_range_fraction) == (1.0, 1.0):  # grown: no host reads
             return log
         env_ids = env_ids[self.episode_length_buf[env_ids] >= cc.min_episode_fraction * self.max_episode_length]
         if env_ids.numel() == 0:

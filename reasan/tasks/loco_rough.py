@@ -63,13 +63,13 @@ class LocoRoughEnv(LocoEnv):
         self._died.index_fill_(0, env_ids, False)  # a fall counts at the reset it caused, not at a later one
         return down | fell if self.cfg.demote_on_fall else down
 
-    def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float]:
+    def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float | torch.Tensor]:
         if self.cfg.terrain_curriculum:
             log = super()._update_levels(env_ids)
         else:
             self.levels[env_ids] = spread_levels(env_ids, self.num_envs, self.cfg.curriculum.num_levels)
-            log = {"/curriculum/mean_level": float(self.levels.float().mean())}
-        log["/curriculum/terrain_difficulty"] = float(self._row_difficulty[self.terrain_rows(self.levels)].mean())
+            log = {"/curriculum/mean_level": self.levels.float().mean()}
+        log["/curriculum/terrain_difficulty"] = self._row_difficulty[self.terrain_rows(self.levels)].mean()
         return log
 
     def state_dict(self) -> dict:

@@ -327,7 +327,7 @@ class NavEnv(BatchedEnv, RaySensing):
         """Nothing between resets: goals hold for the episode."""
 
     # -- resets, curriculum --------------------------------------------------------------------------
-    def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float]:
+    def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float | torch.Tensor]:
         sc, cur, dev = self.cfg.scene, self.cfg.curriculum, self.device
         k = int(env_ids.numel())
         log = self._update_levels(env_ids)
@@ -407,7 +407,7 @@ class NavEnv(BatchedEnv, RaySensing):
         dyn = lay.take(self.dynamic_slots.expand(len(env_ids), -1))
         return ObstacleLayout.cat_slots([near, dyn])
 
-    def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float]:
+    def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float | torch.Tensor]:
         cur = self.cfg.curriculum
         started = self.episode_length_buf[env_ids] > 0  # the very first reset is not an episode end
         d, start = self.dist[env_ids], self.start_dist[env_ids]
@@ -418,10 +418,9 @@ class NavEnv(BatchedEnv, RaySensing):
         self.levels[env_ids] = torch.where(level >= cur.num_levels, random_level, level.clamp(min=0))
         if cur.fixed_level >= 0:
             self.levels[env_ids] = cur.fixed_level
-        log = {"/curriculum/mean_level": float(self.levels.float().mean())}
-        if bool(started.any()):
-            log["/nav/reached_goal"] = float((d < cur.promote_within_m)[started].float().mean())
-        return log
+        # 0-d tensors, read with the iteration's other logs: no host sync per reset
+        reached = ((d < cur.promote_within_m) & started).float().sum() / started.float().sum().clamp(min=1.0)
+        return {"/curriculum/mean_level": self.levels.float().mean(), "/nav/reached_goal": reached}
 
     def set_goals(self, goal_xy_w: torch.Tensor, world_ids: torch.Tensor | None = None) -> TensorDict:
         """Give these worlds (default all) hand-set goals (k, 2), world frame (evaluation). Their guidance is

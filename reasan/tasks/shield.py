@@ -271,7 +271,7 @@ class ShieldEnv(BatchedEnv, RaySensing):
         return self._died, self._died_reasons
 
     # -- resets, curriculum, commands ----------------------------------------------------------------
-    def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float]:
+    def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float | torch.Tensor]:
         cfg, cur, k = self.cfg, self.cfg.curriculum, int(env_ids.numel())
         log = self._update_levels(env_ids)
         # static tile from the bank; some random-command episodes run without any obstacle
@@ -313,7 +313,7 @@ class ShieldEnv(BatchedEnv, RaySensing):
         log["/curriculum/mean_dynamic_obstacles"] = float(active.float().mean())
         return log
 
-    def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float]:
+    def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float | torch.Tensor]:
         cur = self.cfg.curriculum
         length = self.episode_length_buf[env_ids]
         survived = length >= self.max_episode_length
@@ -324,7 +324,7 @@ class ShieldEnv(BatchedEnv, RaySensing):
         self.levels[env_ids] = torch.where(level >= cur.num_levels, random_level, level.clamp(min=0))
         if cur.fixed_level >= 0:
             self.levels[env_ids] = cur.fixed_level
-        return {"/curriculum/mean_level": float(self.levels.float().mean())}
+        return {"/curriculum/mean_level": self.levels.float().mean()}  # read with the iteration's other logs
 
     def _resample_commands(self, env_ids: torch.Tensor) -> None:
         c, k = self.cfg.commands, int(env_ids.numel())

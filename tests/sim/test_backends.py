@@ -70,3 +70,34 @@ def test_the_warm_up_before_a_graph_capture_leaves_the_worlds_as_they_were():
         env.step(action.to(env.device))
     assert torch.equal(warmed.sim.qpos, plain.sim.qpos)
     assert torch.equal(warmed.sim.qvel, plain.sim.qvel)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA graphs need CUDA")
+def test_graphed_resets_and_forward_match_eager_ones():
+    # Resets and forward replay as CUDA graphs on CUDA; each replay must read the current mask and state.
+    graphed, eager = _env("warp"), _env("warp")
+    eager.sim.use_graphs = False
+    gen = torch.Generator().manual_seed(2)
+    for ids in ([0], [1], [0, 1]):  # a new mask at every replay
+        action = 0.5 * torch.randn(2, 12, generator=gen)
+        for _ in range(5):
+            for env in (graphed, eager):
+                env.step(action.to(env.device))
+        for env in (graphed, eager):
+            env.sim.reset(torch.tensor(ids, device=env.device))
+            env.sim.qpos[:, 2] += 0.01  # a state the forward must pick up
+            env.sim.forward()
+        assert torch.equal(graphed.sim.qpos, eager.sim.qpos) and torch.equal(graphed.sim.qvel, eager.sim.qvel)
+        assert torch.allclose(graphed.sim.body_pos_w, eager.sim.body_pos_w, atol=1e-6)
+        assert torch.allclose(graphed.sim.sensordata, eager.sim.sensordata, atol=1e-5)
+    assert set(graphed.sim._graphs) == {"reset", "forward"} and not eager.sim._graphs
+
+
+def test_a_reset_clears_only_its_worlds():
+    warp = _env("warp")
+    warp.step(0.5 * torch.randn(2, 12, generator=torch.Generator().manual_seed(4)).to(warp.device))
+    assert (warp.sim.applied_torque.abs().sum(dim=1) > 0).all()
+    kept = warp.sim.applied_torque[1].clone()
+    warp.sim.reset(torch.tensor([0], device=warp.device))
+    assert warp.sim.applied_torque[0].abs().sum() == 0 and warp.sim.contact_force_max_n[0].abs().sum() == 0
+    assert torch.equal(warp.sim.applied_torque[1], kept)
