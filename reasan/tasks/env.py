@@ -117,7 +117,7 @@ class BatchedEnv(VecEnv, abc.ABC):
         terminated = terminated & ~unstable
         time_outs = (self.episode_length_buf >= self.max_episode_length) | unstable
         reward = torch.nan_to_num(self._combine_rewards(terms, terminated), nan=0.0, posinf=0.0, neginf=0.0)
-        reward[unstable] = 0.0
+        reward.masked_fill_(unstable, 0.0)  # a boolean index would wait for the device
         for name, (weight, value) in terms.items():
             per_step = torch.nan_to_num(weight * value * self.step_dt) * ~unstable
             self._episode_sums[name] = self._episode_sums.get(name, torch.zeros_like(per_step)) + per_step

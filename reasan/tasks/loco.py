@@ -230,7 +230,7 @@ class LocoEnv(BatchedEnv):
         log = self._update_levels(env_ids) | self._update_command_ranges(env_ids)
         self.reset_robots(env_ids, self._rand(-math.pi, math.pi, (int(env_ids.numel()),)))
         self._resample_commands(env_ids)
-        self.push_time_left_s[env_ids] = self.cfg.domain_rand.push_interval_s
+        self.push_time_left_s.index_fill_(0, env_ids, self.cfg.domain_rand.push_interval_s)  # a scalar by index syncs
         return log
 
     def reset_robots(self, env_ids: torch.Tensor, yaw_rad: torch.Tensor) -> None:
@@ -340,7 +340,7 @@ class LocoEnv(BatchedEnv):
         push = (self.push_time_left_s <= 0.0).nonzero(as_tuple=False).squeeze(-1)
         if push.numel() > 0:
             self.sim.qvel[push, 0:2] += self._rand(-dr.push_vel_m_s, dr.push_vel_m_s, (int(push.numel()), 2)).to(self.sim.qvel)
-            self.push_time_left_s[push] = dr.push_interval_s
+            self.push_time_left_s.index_fill_(0, push, dr.push_interval_s)
 
     def set_commands(self, commands: torch.Tensor) -> TensorDict:
         """Hold these commands (N, 3) from now on (no resampling); return the refreshed observations."""
