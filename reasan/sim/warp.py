@@ -10,6 +10,7 @@ env resets them and counts them).
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import mujoco
 import numpy as np
@@ -26,6 +27,8 @@ try:
 except ImportError:  # reported by WarpSim when asked for
     mjw = wp = None
 
+_EAGER = object()
+"""WarpSim._graphs entry of a launch that could not be captured."""
 PER_WORLD_MODEL_FIELDS = ("body_mass", "body_inertia", "body_ipos", "geom_friction", "geom_size", "geom_pos",
                           "geom_aabb", "geom_rbound")
 """Model fields given one value per world (domain randomisation)."""
@@ -184,10 +187,18 @@ class WarpSim(BatchedSim):
             graph = self._graphs.get(name)
             if graph is None:
                 launch()
-                with wp.ScopedCapture() as capture:
-                    launch()
+                try:
+                    with wp.ScopedCapture() as capture:
+                        launch()
+                except RuntimeError as err:  # a launch that cannot be captured still runs, one kernel at a time
+                    warnings.warn(f"mujoco_warp {name} runs without a CUDA graph: {err}", RuntimeWarning, stacklevel=3)
+                    self._graphs[name] = _EAGER
+                    return
                 graph = self._graphs[name] = capture.graph
-            wp.capture_launch(graph)
+            if graph is _EAGER:
+                launch()
+            else:
+                wp.capture_launch(graph)
 
     def reset(self, world_ids: torch.Tensor) -> None:
         mask = self._reset_mask_t

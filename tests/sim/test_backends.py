@@ -90,7 +90,10 @@ def test_graphed_resets_and_forward_match_eager_ones():
         assert torch.equal(graphed.sim.qpos, eager.sim.qpos) and torch.equal(graphed.sim.qvel, eager.sim.qvel)
         assert torch.allclose(graphed.sim.body_pos_w, eager.sim.body_pos_w, atol=1e-6)
         assert torch.allclose(graphed.sim.sensordata, eager.sim.sensordata, atol=1e-5)
+    from reasan.sim.warp import _EAGER
+
     assert set(graphed.sim._graphs) == {"reset", "forward"} and not eager.sim._graphs
+    assert all(g is not _EAGER for g in graphed.sim._graphs.values()), "both must replay as captured graphs"
 
 
 def test_a_reset_clears_only_its_worlds():
