@@ -48,6 +48,12 @@ class BatchedEnv(VecEnv, abc.ABC):
         """Worlds reset after a simulation failure so far (a host read: the step itself never syncs for it)."""
         return int(self._unstable_count)
 
+    def spread_episode_starts(self) -> None:
+        """Start each env's episode clock at a random step of its episode (rsl-rl's ``init_at_random_ep_len``), so that
+        episodes end spread over time. Without it every env of a fresh run steps in lock-step from its spawn, and for
+        the first episode length each batch holds one phase of the episode only (all starts, then all finishes)."""
+        self.episode_length_buf.random_(0, self.max_episode_length, generator=self.generator)
+
     # -- hooks ---------------------------------------------------------------------------------------
     @abc.abstractmethod
     def _apply_actions(self, actions: torch.Tensor) -> None:

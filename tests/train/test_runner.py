@@ -123,6 +123,28 @@ def test_resume_from_weights_without_optimizer_state(checkpoint_path, tmp_path, 
         torch.testing.assert_close(trainer.alg.save()["critic_state_dict"][key], value)
 
 
+@pytest.mark.parametrize("spread", [True, False])
+def test_training_spreads_the_episode_clocks_once(spread, tmp_path, make_loco_cfg):
+    """A fresh env steps every world in lock-step from its spawn; training starts each episode clock at a random step
+    (agent.random_episode_starts), once per trainer, so that the first batches span every phase of an episode."""
+    task = get_task("loco")
+    env_cfg = make_loco_cfg(ENVS, clean=True)
+    agent_cfg = task.agent_cfg()
+    agent_cfg.random_episode_starts = spread
+    env = task.make_env(env_cfg)
+    trainer = Trainer(task, env_cfg, agent_cfg, env, tmp_path, device="cpu")
+    trainer.train(1, verbose=False)
+    clocks = env.episode_length_buf.clone()
+    if spread:
+        assert len(set(clocks.tolist())) >= ENVS // 2
+        assert int(clocks.max()) - int(clocks.min()) > env.max_episode_length // 4
+    else:
+        assert len(set(clocks.tolist())) <= 2  # all at STEPS, or just reset after a fall
+    trainer.train(1, verbose=False)  # a later call continues the clocks: no second spread
+    moved = env.episode_length_buf - clocks
+    assert bool(((moved == STEPS) | (env.episode_length_buf < STEPS)).all())
+
+
 def test_check_compatible(checkpoint_path, make_loco_cfg):
     task = get_task("loco")
     infos = load_checkpoint(checkpoint_path)["infos"]
