@@ -37,6 +37,10 @@ def _parse_value(text: str, current: Any, key: str) -> Any:
     if isinstance(current, float) and isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
     if isinstance(current, tuple) and isinstance(value, (tuple, list)):
+        if not current:  # an empty default (a list of any length, e.g. per-action weights) takes numbers
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+                raise ReasanError(f"--set {key}={text}: expected numbers")
+            return tuple(float(v) for v in value)
         if len(value) != len(current):
             raise ReasanError(f"--set {key}={text}: expected {len(current)} values, got {len(value)}")
         return tuple(type(c)(v) if isinstance(c, float) else v for c, v in zip(current, value))

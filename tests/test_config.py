@@ -86,6 +86,17 @@ def test_bad_values_raise(item, words):
     assert cfg == LocoEnvCfg()  # nothing half-applied
 
 
+def test_an_empty_tuple_default_takes_numbers_of_any_length():
+    from reasan.experts.distill import NavDistillAgentCfg
+
+    cfg = NavDistillAgentCfg()
+    config.apply_overrides(cfg, ["action_loss_weights=(1, 1, 0.25)"])
+    assert cfg.action_loss_weights == (1.0, 1.0, 0.25)
+    with pytest.raises(ReasanError, match="expected numbers"):
+        config.apply_overrides(NavDistillAgentCfg(), ["action_loss_weights=('a', 1)"])
+    assert config.from_dict(NavDistillAgentCfg, config.to_dict(cfg)).action_loss_weights == (1.0, 1.0, 0.25)
+
+
 def test_dict_round_trip():
     cfg = LocoEnvCfg()
     config.apply_overrides(cfg, ["rewards.alive=0.7", "commands.resample_interval_s=(2, 3)"])

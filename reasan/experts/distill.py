@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import torch
+
 from reasan.errors import ReasanError
 from reasan.experts import guidance, predictive, safety
 from reasan.experts.guidance import GuidanceExpertCfg
@@ -62,6 +64,10 @@ class DistillAgentCfg(RayAgentCfg):
     """DAgger warm-up: the expert's commands drive the robots for this many iterations, then the student's."""
     student_std: float = 0.05
     """Action noise of the student while it drives (its distribution is not trained by imitation)."""
+    action_loss_weights: tuple[float, ...] = ()
+    """Per-action weights of the imitation loss (rsl-rl's mse or huber of each action, weighted, then averaged);
+    empty: rsl-rl's unweighted loss. An action of wide range dominates an unweighted loss: the map expert's yaw rate
+    spans +-3 rad/s against about 1 m/s of speed, and its errors then take most of the gradient."""
 
     def to_rsl_rl(self) -> dict:
         check_distill_cfg(self)
@@ -116,8 +122,29 @@ def check_distill_cfg(cfg: DistillAgentCfg) -> None:
     if cfg.distillation.gradient_length < 1 or cfg.num_steps_per_env % cfg.distillation.gradient_length:
         raise ReasanError(f"agent.distillation.gradient_length={cfg.distillation.gradient_length} must divide "
                           f"agent.num_steps_per_env={cfg.num_steps_per_env}")
+    if any(not w >= 0.0 for w in cfg.action_loss_weights) or (cfg.action_loss_weights and not sum(cfg.action_loss_weights) > 0):
+        raise ReasanError(f"agent.action_loss_weights={tuple(cfg.action_loss_weights)} must be non-negative with a "
+                          f"positive sum (or empty: unweighted)")
     if not cfg.distillation.learning_rate > 0.0:
         raise ReasanError(f"agent.distillation.learning_rate must be positive, got {cfg.distillation.learning_rate}")
+
+
+def weight_actions(alg, weights: tuple[float, ...], num_actions: int) -> None:
+    """Replace the Distillation's loss by its per-action weighted mean (``DistillAgentCfg.action_loss_weights``);
+    the weights are normalised to mean 1, so that equal weights give rsl-rl's own loss."""
+    if not weights:
+        return
+    if len(weights) != num_actions:
+        raise ReasanError(f"agent.action_loss_weights has {len(weights)} weights; the student has {num_actions} "
+                          f"actions: give one weight per action")
+    base = alg.loss_fn
+    w = torch.tensor(weights, dtype=torch.float32, device=alg.device)
+    w = w / w.mean()
+
+    def loss(actions: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        return (base(actions, target, reduction="none") * w.to(actions.dtype)).mean()
+
+    alg.loss_fn = loss
 
 
 def is_distillation(alg) -> bool:

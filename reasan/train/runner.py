@@ -17,7 +17,7 @@ from torch.utils.tensorboard import SummaryWriter
 
 from reasan import config
 from reasan.deploy.model_check import interface_record
-from reasan.experts.distill import DISTILLATION, PPO, is_distillation, load_into, to_checkpoint
+from reasan.experts.distill import DISTILLATION, PPO, is_distillation, load_into, to_checkpoint, weight_actions
 from reasan.experts.teacher import CLEAN_RAYS_GROUP, EXPERT_GROUP
 from reasan.errors import ReasanError
 from reasan.policies.agent import AgentCfg
@@ -120,7 +120,9 @@ class Trainer:
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints whole model reprs at construction
             self.runner = ReasanRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
         self.alg = self.runner.alg
-        if not is_distillation(self.alg):
+        if is_distillation(self.alg):
+            weight_actions(self.alg, tuple(agent_cfg.action_loss_weights), int(env.num_actions))
+        else:
             if agent_cfg.sync_free_batches:
                 self.alg.storage = TrajectoryStorage.like(self.alg.storage)
             if agent_cfg.fused_adam and str(device).startswith("cuda") and type(self.alg.optimizer) is torch.optim.Adam:

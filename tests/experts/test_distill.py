@@ -7,6 +7,7 @@ import torch
 
 from reasan.cli.export import main as export_main
 from reasan.cli.train import main as train_main
+from reasan.errors import ReasanError
 from reasan.experts.teacher import CLEAN_RAYS_GROUP, EXPERT_GROUP, unpack
 from reasan.tasks.registry import get_task
 from reasan.train.checkpoint import latest_checkpoint, load_checkpoint
@@ -94,6 +95,38 @@ def test_bad_predictive_settings_are_one_line_errors(cli_error, tmp_path):
     line = cli_error(train_main, ["shield-distill", *ENVS, "--set", "agent.expert_name=ray-predictive", "--set",
                                   "agent.predictive.dynamic_margin_m=0", "--run-dir", str(tmp_path / "r")])
     assert "dynamic_margin_m=0.0 must be positive" in line
+    assert not (tmp_path / "r").exists()
+
+
+def test_action_loss_weights_weigh_each_action_of_the_imitation_loss():
+    from types import SimpleNamespace
+
+    from reasan.experts.distill import weight_actions
+
+    student, expert = torch.zeros(4, 3), torch.tensor([[1.0, 1.0, 5.0]]).expand(4, 3)
+    alg = SimpleNamespace(loss_fn=torch.nn.functional.mse_loss, device="cpu")
+    weight_actions(alg, (1.0, 1.0, 1.0), 3)  # equal weights: rsl-rl's own loss
+    assert float(alg.loss_fn(student, expert)) == pytest.approx(float(torch.nn.functional.mse_loss(student, expert)))
+    alg = SimpleNamespace(loss_fn=torch.nn.functional.mse_loss, device="cpu")
+    weight_actions(alg, (1.0, 1.0, 0.0), 3)  # the third action no longer counts
+    assert float(alg.loss_fn(student, expert)) == pytest.approx(1.0)
+    with pytest.raises(ReasanError, match="has 2 weights; the student has 3 actions"):
+        weight_actions(SimpleNamespace(loss_fn=torch.nn.functional.mse_loss, device="cpu"), (1.0, 0.5), 3)
+
+
+def test_weighted_distillation_trains_and_records_its_weights(distilled, tmp_path):
+    run = tmp_path / "weighted"
+    train_main(["shield-distill", *ENVS, "--resume", str(distilled), "--max-iterations", "1", "--run-dir", str(run),
+                "--set", "agent.action_loss_weights=(1, 1, 0.25)"])
+    ckpt = load_checkpoint(latest_checkpoint(run))
+    assert tuple(ckpt["infos"]["agent_cfg"]["action_loss_weights"]) == (1.0, 1.0, 0.25)
+
+
+@pytest.mark.parametrize("weights", ["(1, -1, 1)", "(0, 0, 0)"])
+def test_bad_action_loss_weights_are_one_line_errors(cli_error, tmp_path, weights):
+    line = cli_error(train_main, ["shield-distill", *ENVS, "--set", f"agent.action_loss_weights={weights}",
+                                  "--run-dir", str(tmp_path / "r")])
+    assert "agent.action_loss_weights" in line and "non-negative with a positive sum" in line
     assert not (tmp_path / "r").exists()
 
 
