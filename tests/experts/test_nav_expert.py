@@ -78,6 +78,29 @@ def test_nav_distill_resumes_in_nav_and_exports(shield, tmp_path, capsys):
     assert (out / "policy.onnx").is_file() and (out / "policy.pt").is_file()
 
 
+def test_imitation_gap_compares_the_students_commands_with_the_experts_labels(shield, tmp_path):
+    from reasan import config
+    from reasan.cli.train import TrainCfg
+    from reasan.experts.imitation_gap import COLUMNS, format_gap, measure_gap
+    from reasan.tasks.registry import get_task
+    from reasan.train.runner import Trainer
+
+    task = get_task("nav-distill")
+    cfg = TrainCfg(env=task.env_cfg(), agent=task.agent_cfg())
+    config.apply_overrides(cfg, TINY + ["env.num_envs=4", "env.backend=cpu", f"env.shield_model={shield}",
+                                  "agent.distillation.gradient_length=4"])
+    env = task.make_env(cfg.env)
+    alg = Trainer(task, cfg.env, cfg.agent, env, tmp_path, device="cpu").alg
+    limit = cfg.agent.expert.max_yaw_rate_rad_s
+    own = measure_gap(alg, env, 6, limit, expert_drives=True)  # the expert against itself: no gap
+    assert own["all"]["steps"] == 6 * 4 and set(own["all"]) == set(COLUMNS)
+    assert all(r["velocity_error_m_s"] == 0.0 and r["angle_deg"] == 0.0 for r in own.values())
+    untrained = measure_gap(alg, env, 6, limit)  # an untrained student is far from the expert's labels
+    assert untrained["all"]["velocity_error_m_s"] > 0.05
+    assert sum(r["steps"] for name, r in untrained.items() if name != "all") <= 6 * 4
+    assert "going, Maze" in format_gap(untrained)
+
+
 @pytest.mark.skipif(not all(p.is_file() for p in SHIPPED), reason="needs the shipped loco and shield models")
 def test_expert_systems_run_a_short_episode_towards_the_goal():
     cfg = ScenarioCfg(scenario="scasparse", episodes=2, episode_s=3.0, domain_rand=False)
