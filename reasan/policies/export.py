@@ -13,7 +13,7 @@ import onnx
 import onnxruntime as ort
 import torch
 
-from reasan.artifacts import METADATA_KEY, sha256_file
+from reasan.artifacts import METADATA_KEY, policy_checkpoints, sha256_file
 from reasan.deploy.metadata import ROBOT_METADATA
 from reasan.deploy.model_folder import check_replaceable, publish, staging_folder
 from reasan.interface import STATE_INPUTS
@@ -67,14 +67,39 @@ def rollout_parity(actor, onnx_path: Path, steps: int = 50, batch: int = 4, seed
     return worst
 
 
-def export_run(run: Path, out_dir: Path, force: bool = False) -> dict:
+def averaged_checkpoint(run: Path, count: int) -> tuple[Path, dict, list[str]]:
+    """(newest path, checkpoint, names): the newest of a run folder's last ``count`` checkpoints with its actor weights
+    replaced by their mean over those checkpoints (an average of iterates: the student of a short imitation run swings
+    from checkpoint to checkpoint, docs/results.md)."""
+    run = Path(run)
+    if not run.is_dir():
+        raise ReasanError(f"--average needs a run folder of checkpoints, not {str(run)!r}")
+    found = policy_checkpoints(run)
+    if len(found) < count:
+        raise ReasanError(f"--average {count}: {str(run)!r} holds {len(found)} checkpoint(s); lower --average")
+    paths = found[-count:]
+    ckpts = [load_checkpoint(path) for path in paths]
+    newest = ckpts[-1]
+    for path, ckpt in zip(paths, ckpts):
+        if ckpt["infos"]["task"] != newest["infos"]["task"] or ckpt["actor_state_dict"].keys() != newest["actor_state_dict"].keys():
+            raise ReasanError(f"--average: {path.name} is not of the same task and network as {paths[-1].name}")
+    state = newest["actor_state_dict"]
+    newest["actor_state_dict"] = {k: (torch.stack([c["actor_state_dict"][k].float() for c in ckpts]).mean(0).to(v.dtype)
+                                      if v.is_floating_point() else v) for k, v in state.items()}
+    return paths[-1], newest, [path.name for path in paths]
+
+
+def export_run(run: Path, out_dir: Path, force: bool = False, average: int = 1) -> dict:
     """Export a run's latest (or given) checkpoint to ``out_dir``: policy.onnx, its int8 copy policy_int8.onnx
     (reasan.policies.quantize), policy.pt (actor weights without optimizer state) and export.json, written beside
     it, parity-checked and then swapped in whole (reasan.deploy.model_folder); raise if ONNX and torch disagree, or
     if ``out_dir`` holds anything an earlier export did not write. The summary lists the files ``replaced`` and
     ``dropped`` (those of the earlier export that this one does not write)."""
-    ckpt_path = latest_checkpoint(run)
-    ckpt = load_checkpoint(ckpt_path)
+    if average > 1:
+        ckpt_path, ckpt, averaged = averaged_checkpoint(run, average)
+    else:
+        ckpt_path = latest_checkpoint(run)
+        ckpt, averaged = load_checkpoint(ckpt_path), []
     infos = ckpt["infos"]
     family = infos["family"]
     if family not in ROBOT_METADATA:
@@ -91,9 +116,12 @@ def export_run(run: Path, out_dir: Path, force: bool = False) -> dict:
         "total_env_steps": int(infos.get("total_env_steps", 0)), "train_seconds": float(infos.get("train_seconds", 0.0)),
         "obs_dim": obs_dim, "num_actions": int(infos["num_actions"]),
         "rnn_hidden_dim": int(infos["agent_cfg"]["model"]["rnn_hidden_dim"]),
-        "checkpoint_sha256": sha256_file(ckpt_path),  # an upper module trained against the run's checkpoint matches
         **family_metadata,
     }
+    if averaged:  # weights of no single checkpoint: an upper module trains against the exported policy.pt
+        metadata["averaged_checkpoints"] = averaged
+    else:  # an upper module trained against the run's checkpoint matches
+        metadata["checkpoint_sha256"] = sha256_file(ckpt_path)
     staged = staging_folder(out_dir)
     try:
         onnx_path = staged / "policy.onnx"

@@ -175,3 +175,26 @@ def test_onnx_policy_with_two_lstm_layers(tmp_path, make_loco_cfg):
     assert summary["parity_max_abs_error"] <= PARITY_TOLERANCE  # export itself is fine
     policy = TorchOnnxPolicy(tmp_path / "out" / "policy.onnx", batch=2)
     assert policy.act(torch.zeros(2, 45)).shape == (2, 12)
+
+
+def test_export_averages_the_last_checkpoints_of_a_run(checkpoint_path, tmp_path):
+    """--average N exports the mean of the actor weights of the run's last N checkpoints."""
+    ckpt = torch.load(checkpoint_path, weights_only=False)
+    run = tmp_path / "run"
+    run.mkdir()
+    states = []
+    for it, shift in ((3, 0.0), (4, 0.01), (5, 0.03)):  # model_3 falls outside the last two
+        c = dict(ckpt, iter=it)
+        c["actor_state_dict"] = {k: v * (1 + shift) if v.is_floating_point() else v for k, v in ckpt["actor_state_dict"].items()}
+        torch.save(c, run / f"model_{it}.pt")
+        states.append(c["actor_state_dict"])
+    summary = export_run(run, tmp_path / "out", average=2)
+    assert summary["averaged_checkpoints"] == ["model_4.pt", "model_5.pt"] and "checkpoint_sha256" not in summary
+    weights = torch.load(tmp_path / "out" / "policy.pt", weights_only=False)["actor_state_dict"]
+    for key, value in weights.items():
+        if value.is_floating_point():
+            torch.testing.assert_close(value, (states[1][key] + states[2][key]) / 2)
+    with pytest.raises(ReasanError, match="holds 3 checkpoint"):
+        export_run(run, tmp_path / "out2", average=4)
+    with pytest.raises(ReasanError, match="needs a run folder"):
+        export_run(run / "model_5.pt", tmp_path / "out3", average=2)
