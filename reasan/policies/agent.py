@@ -68,7 +68,7 @@ class AgentCfg:
             "rnn_type": m.rnn_type, "rnn_hidden_dim": m.rnn_hidden_dim, "rnn_num_layers": m.rnn_num_layers,
         }
         actor = dict(model, distribution_cfg={
-            "class_name": "rsl_rl.modules.distribution.GaussianDistribution", "init_std": m.init_std, "std_type": "scalar",
+            "class_name": "reasan.policies.distribution:SyncFreeGaussian", "init_std": m.init_std, "std_type": "scalar",
         })
         algorithm = {"class_name": "rsl_rl.algorithms.PPO", **vars(self.ppo)}
         return {
