@@ -114,8 +114,8 @@ class Trainer:
         if str(device).startswith("cuda"):
             torch.backends.cuda.matmul.allow_tf32 = agent_cfg.tf32
             torch.backends.cudnn.allow_tf32 = agent_cfg.tf32
-            # rsl-rl builds a torch Normal at every act and forward; its argument checks read a device bool back,
-            # a host sync each (88 per loco iteration). check_for_nan still guards the actions.
+            # rsl-rl builds a torch Normal at every act and forward; its argument checks would read a device bool
+            # back, a host sync each (sampling without one: reasan.policies.distribution)
             torch.distributions.Distribution.set_default_validate_args(False)
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints whole model reprs at construction
             self.runner = ReasanRunner(env, agent_cfg.to_rsl_rl(), log_dir=None, device=device)
