@@ -38,7 +38,6 @@ def main() -> None:
     env = task.make_env(cfg.env)
     with tempfile.TemporaryDirectory() as tmp:
         alg = Trainer(task, cfg.env, cfg.agent, env, tmp, device="cpu", resume=resume).alg
-    env.spread_episode_starts()
     print(format_gap(measure_gap(alg, env, args.steps, cfg.agent.expert.max_yaw_rate_rad_s)))
 
 

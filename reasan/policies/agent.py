@@ -54,7 +54,7 @@ class AgentCfg:
     """On CUDA, PPO's Adam runs as one fused kernel over all parameters, its step counters on the device (rsl-rl's
     default Adam reads each parameter's counter on the host at every step); the same update rule."""
     random_episode_starts: bool = True
-    """When training starts (fresh or resumed), each env's episode clock starts at a random step of its episode
+    """When a trainer is built (fresh or resumed), each env's episode clock starts at a random step of its episode
     (``BatchedEnv.spread_episode_starts``), so that the first iterations' batches span every phase of an episode."""
     model: RecurrentModelCfg = field(default_factory=RecurrentModelCfg)
     ppo: PpoCfg = field(default_factory=PpoCfg)

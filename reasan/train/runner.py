@@ -141,10 +141,10 @@ class Trainer:
         """(iteration, path) of the last checkpoint this trainer wrote."""
         self.total_env_steps = 0
         self.train_seconds = 0.0
-        self._episodes_spread = False
-        """Episode clocks are spread once per trainer (its env is fresh), not at every train() call."""
         if resume is not None:
             self._resume(latest_checkpoint(resume))
+        if agent_cfg.random_episode_starts:  # once, on the fresh env: later train() calls continue its clocks
+            env.spread_episode_starts()
 
     def _resume(self, path: Path) -> None:
         ckpt = load_checkpoint(path, map_location=self.device)
@@ -187,9 +187,6 @@ class Trainer:
         rewards_hist, lengths_hist = collections.deque(maxlen=100), collections.deque(maxlen=100)
         cur_reward = torch.zeros(env.num_envs, device=self.device)
         cur_length = torch.zeros(env.num_envs, device=self.device)
-        if self.agent_cfg.random_episode_starts and not self._episodes_spread:
-            env.spread_episode_starts()
-            self._episodes_spread = True
         obs = env.get_observations().to(self.device)
         alg.train_mode()
         if self.world_size > 1:
