@@ -390,7 +390,7 @@ class NavEnv(BatchedEnv, RaySensing):
         self.prev_dist[env_ids] = start
         self._sense(env_ids)
         self.guide_w[env_ids] = self.guidance_at(env_ids, self.body.base_pos_w[env_ids, :2])
-        log["/curriculum/mean_dynamic_obstacles"] = float(active.float().mean())
+        log["/curriculum/mean_dynamic_obstacles"] = active.float().mean()  # 0-d: read with the iteration's other logs
         return log
 
     def _pool_layout(self, env_ids: torch.Tensor) -> ObstacleLayout:

@@ -310,7 +310,7 @@ class ShieldEnv(BatchedEnv, RaySensing):
             buf.index_fill_(0, env_ids, 0.0)
         self._resample_commands(env_ids)
         self._cast(env_ids)
-        log["/curriculum/mean_dynamic_obstacles"] = float(active.float().mean())
+        log["/curriculum/mean_dynamic_obstacles"] = active.float().mean()  # 0-d: read with the iteration's other logs
         return log
 
     def _update_levels(self, env_ids: torch.Tensor) -> dict[str, float | torch.Tensor]:
