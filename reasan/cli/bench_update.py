@@ -115,6 +115,7 @@ def bench_update(num_envs: int, backend: str | None, device: str, threads: int, 
         "iteration_ms": plain_s * 1e3 / iterations, "env_steps_per_s": steps * iterations / plain_s,
         "profiled_iteration_ms": wall_s * 1e3 / iterations,
         "sync_free_batches": cfg.agent.sync_free_batches, "fused_adam": cfg.agent.fused_adam,
+        "sync_free_update": cfg.agent.sync_free_update,
         "phases_ms": {name.split(".")[1]: total_ms(name) for name in PHASES},
         "phases_device_ms": {name.split(".")[1]: device_ms(name) for name in PHASES} if cuda else {},
         "collect_parts_ms": {name.split(".", 1)[1]: total_ms(name) for name in COLLECT_PARTS},
@@ -130,7 +131,7 @@ def print_update(r: dict) -> None:
     print(f"loco PPO iteration, {r['num_envs']} envs on {r['backend']} physics, learner on {r['device']} ({r['gpu']}); "
           f"{p['epochs']} epochs x {p['mini_batches']} mini-batches of {p['steps_per_env']} steps, tf32 {p['tf32']}, "
           f"bf16 {p['mixed_precision']}, mini-batches laid out once per update {r['sync_free_batches']}, "
-          f"fused Adam {r['fused_adam']}")
+          f"fused Adam {r['fused_adam']}, sync-free update {r['sync_free_update']}")
     print(f"iteration {r['iteration_ms']:.1f} ms = {r['env_steps_per_s']:,.0f} env-steps/s with the update")
     print(f"under the profiler: iteration {r['profiled_iteration_ms']:.1f} ms; "
           + ", ".join(f"{k} {v:.1f} ms" for k, v in r["phases_ms"].items()))

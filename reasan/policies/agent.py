@@ -49,10 +49,15 @@ class AgentCfg:
     this many iterations while the fresh critic learns its values."""
     sync_free_batches: bool = True
     """Recurrent PPO mini-batches from reasan.train.storage, laid out once per update, rather than rsl-rl's
-    generator, which re-derives the layout in every mini-batch with host syncs; the batches are the same."""
+    generator, which re-derives the layout in every mini-batch with host syncs; the batches are the same, and their
+    masks carry the rows the models (reasan.policies.recurrent) unpad by."""
     fused_adam: bool = True
     """On CUDA, PPO's Adam runs as one fused kernel over all parameters, its step counters on the device (rsl-rl's
     default Adam reads each parameter's counter on the host at every step); the same update rule."""
+    sync_free_update: bool = True
+    """PPO's update as reasan.train.ppo.SyncFreePPO: the adaptive learning rate and the losses stay on the device,
+    so that (with sync_free_batches, whose masks let the models unpad without a sync) the host never waits for the
+    device between mini-batches on CUDA; rsl-rl's update rule, batches and schedule."""
     random_episode_starts: bool = True
     """When a trainer is built (fresh or resumed), each env's episode clock starts at a random step of its episode
     (``BatchedEnv.spread_episode_starts``), so that the first iterations' batches span every phase of an episode."""
@@ -63,14 +68,15 @@ class AgentCfg:
         """The train_cfg dict that rsl-rl's OnPolicyRunner expects."""
         m = self.model
         model = {
-            "class_name": "rsl_rl.models.RNNModel",
+            "class_name": "reasan.policies.recurrent:TrajectoryRNNModel",
             "hidden_dims": list(m.hidden_dims), "activation": m.activation, "obs_normalization": False,
             "rnn_type": m.rnn_type, "rnn_hidden_dim": m.rnn_hidden_dim, "rnn_num_layers": m.rnn_num_layers,
         }
         actor = dict(model, distribution_cfg={
             "class_name": "reasan.policies.distribution:SyncFreeGaussian", "init_std": m.init_std, "std_type": "scalar",
         })
-        algorithm = {"class_name": "rsl_rl.algorithms.PPO", **vars(self.ppo)}
+        algorithm = {"class_name": "reasan.train.ppo:SyncFreePPO" if self.sync_free_update else "rsl_rl.algorithms.PPO",
+                     **vars(self.ppo)}
         return {
             "num_steps_per_env": self.num_steps_per_env, "save_interval": self.save_interval,
             "obs_groups": {"actor": ["actor"], "critic": ["critic"]},

@@ -2,8 +2,8 @@
 
 Ray groups are flattened (channels x 180) vectors of ranges around the robot; each is encoded by a
 circular CNN (the fan wraps around at +-180 deg) + MLP, concatenated with the other (proprioceptive)
-groups and fed to the LSTM of rsl-rl's RNNModel. The release's actor: 1 ray channel -> 64-d, LSTM 256,
-MLP 512-256-128; its critic: 3 channels (the three layers) -> 128-d.
+groups and fed to the LSTM of rsl-rl's RNNModel (reasan.policies.recurrent). The release's actor: 1 ray channel
+-> 64-d, LSTM 256, MLP 512-256-128; its critic: 3 channels (the three layers) -> 128-d.
 """
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ import copy
 
 import torch
 import torch.nn as nn
-from rsl_rl.models import RNNModel
 from tensordict import TensorDict
 
 from reasan.interface import NUM_RAYS
+from reasan.policies.recurrent import TrajectoryRNNModel
 
 
 class CircularRayEncoder(nn.Module):
@@ -43,8 +43,9 @@ class CircularRayEncoder(nn.Module):
         return self.mlp(self.conv(x).flatten(1)).reshape(*lead, self.out_dim)
 
 
-class RayRNNModel(RNNModel):
-    """rsl-rl RNNModel whose observation groups named in ``ray_groups`` go through a CircularRayEncoder.
+class RayRNNModel(TrajectoryRNNModel):
+    """rsl-rl's RNNModel (reasan.policies.recurrent's) whose observation groups named in ``ray_groups`` go through a
+    CircularRayEncoder.
 
     ``ray_encoder`` holds the encoder's keyword arguments (conv_channels, mlp_dims, out_dim, ...); the
     channel count of each ray group is its size / 180.

@@ -4,8 +4,9 @@ rsl-rl's ``recurrent_mini_batch_generator`` counts each mini-batch's trajectorie
 states with boolean masks, again in every epoch: on CUDA each count and mask is a host sync (about 320 per loco
 update of 5 epochs x 4 mini-batches), and each sync drains the device queue. The layout depends only on the done
 flags, which do not change during the update, so here one read of them gives every mini-batch's trajectory range as
-Python ints and the hidden states at trajectory starts are gathered once. The batches are the same tensors as
-rsl-rl's (tests/train/test_storage.py compares them)."""
+Python ints and the hidden states at trajectory starts are gathered once. The masks come as
+``reasan.policies.recurrent.TrajectoryMasks``, which also carry the rows of the real steps for the models to unpad by.
+The batches are the same tensors as rsl-rl's (tests/train/test_storage.py compares them)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ from collections.abc import Generator
 import torch
 from rsl_rl.storage import RolloutStorage
 from rsl_rl.utils import split_and_pad_trajectories
+
+from reasan.policies.recurrent import TrajectoryMasks
 
 
 class TrajectoryStorage(RolloutStorage):
@@ -49,6 +52,13 @@ class TrajectoryStorage(RolloutStorage):
         start_rows = starts.flatten().nonzero().squeeze(1).to(self.device)
         hidden_a = _rows(self.saved_hidden_state_a, start_rows)
         hidden_c = _rows(self.saved_hidden_state_c, start_rows)
+        # every env has num_steps real steps: the mini-batch of envs [e0, e1) owns rows [e0 * T, e1 * T) of the real
+        # steps in the trajectory-major flattening, offset by its first trajectory
+        steps = self.num_transitions_per_env
+        real_rows = masks.transpose(0, 1).flatten().nonzero().squeeze(1)
+        batch_masks = [TrajectoryMasks.of(masks[:, traj_bounds[i]:traj_bounds[i + 1]],
+                                          real_rows[env_bounds[i] * steps:env_bounds[i + 1] * steps]
+                                          - traj_bounds[i] * steps) for i in range(num_mini_batches)]
         for _ in range(num_epochs):
             for i in range(num_mini_batches):
                 envs = slice(env_bounds[i], env_bounds[i + 1])
@@ -62,7 +72,7 @@ class TrajectoryStorage(RolloutStorage):
                     old_actions_log_prob=self.actions_log_prob[:, envs],
                     old_distribution_params=tuple(p[:, envs] for p in self.distribution_params),
                     hidden_states=(_pick(hidden_a, trajs), _pick(hidden_c, trajs)),
-                    masks=masks[:, trajs],
+                    masks=batch_masks[i],
                 )
 
 
