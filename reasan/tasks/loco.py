@@ -328,19 +328,25 @@ class LocoEnv(BatchedEnv):
         self.command_time_left_s[env_ids] = self._rand(*c.resample_interval_s, (int(env_ids.numel()),))
 
     def _step_events(self) -> None:
+        # every env draws a fresh command and push at every step and the due ones take them: the indices of the due
+        # envs would be a host sync per event per step on CUDA
+        n, c = self.num_envs, self.cfg.commands
         self._curriculum_wait_s -= self.step_dt
         self.command_time_left_s -= self.step_dt
-        due = (self.command_time_left_s <= 0.0).nonzero(as_tuple=False).squeeze(-1)
-        if due.numel() > 0:
-            self._resample_commands(due)
+        due = self.command_time_left_s <= 0.0
+        fresh = sample_velocity_commands(n, self.command_ranges(), c.keep_prob, self.generator, self.device,
+                                         c.standing_prob)
+        self.commands.copy_(torch.where(due[:, None], fresh, self.commands))
+        intervals_s = self._rand(*c.resample_interval_s, (n,))
+        self.command_time_left_s.copy_(torch.where(due, intervals_s, self.command_time_left_s))
         dr = self.cfg.domain_rand
         if not dr.enabled or dr.push_vel_m_s <= 0.0:
             return
         self.push_time_left_s -= self.step_dt
-        push = (self.push_time_left_s <= 0.0).nonzero(as_tuple=False).squeeze(-1)
-        if push.numel() > 0:
-            self.sim.qvel[push, 0:2] += self._rand(-dr.push_vel_m_s, dr.push_vel_m_s, (int(push.numel()), 2)).to(self.sim.qvel)
-            self.push_time_left_s.index_fill_(0, push, dr.push_interval_s)
+        push = self.push_time_left_s <= 0.0
+        kick = self._rand(-dr.push_vel_m_s, dr.push_vel_m_s, (n, 2)) * push[:, None]
+        self.sim.qvel[:, 0:2] += kick.to(self.sim.qvel)
+        self.push_time_left_s.masked_fill_(push, dr.push_interval_s)
 
     def set_commands(self, commands: torch.Tensor) -> TensorDict:
         """Hold these commands (N, 3) from now on (no resampling); return the refreshed observations."""

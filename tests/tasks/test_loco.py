@@ -16,6 +16,7 @@ from reasan.tasks.loco import CRITIC_OBS_DIM, LocoEnv
 from reasan.tasks.loco_cfg import LocoEnvCfg, loco_stage2_cfg
 from reasan.tasks.registry import TASKS, get_task
 from reasan.errors import ReasanError
+from tests.train.test_storage import ScalarReads
 
 DT = go2.POLICY_DT_S
 
@@ -334,3 +335,24 @@ def test_curriculum_promotes_and_demotes_by_distance(make_loco_cfg):
     assert env.gait_terms_on  # mean level >= 1 switches the gait terms on
     assert log["/curriculum/gait_terms_on"] == 1.0
     assert log["/curriculum/mean_level"] == pytest.approx(float(env.levels.float().mean()))
+
+
+def test_only_due_envs_take_a_new_command_and_a_push(make_loco_cfg):
+    cfg = make_loco_cfg(4, clean=False)
+    cfg.commands.keep_prob, cfg.commands.standing_prob = (1.0, 1.0, 1.0), 0.0
+    env = LocoEnv(cfg)
+    env.reset()
+    commands, qvel = env.commands.clone(), env.sim.qvel.clone()
+    env.command_time_left_s.copy_(torch.tensor([DT / 2, 10.0, DT / 2, 10.0]))
+    env.push_time_left_s.copy_(torch.tensor([10.0, DT / 2, 10.0, 10.0]))
+    with ScalarReads() as reads:  # no read of the device: on CUDA each would be a host sync
+        env._step_events()
+    assert not reads.counts
+    changed = (env.commands != commands).any(dim=1)
+    assert changed.tolist() == [True, False, True, False]
+    assert (env.command_time_left_s[[0, 2]] >= cfg.commands.resample_interval_s[0]).all()
+    kicked = (env.sim.qvel[:, 0:2] != qvel[:, 0:2]).any(dim=1)
+    assert kicked.tolist() == [False, True, False, False]
+    assert env.sim.qvel[1, 0:2].abs().max() <= cfg.domain_rand.push_vel_m_s
+    assert torch.equal(env.sim.qvel[:, 2:], qvel[:, 2:])
+    assert env.push_time_left_s[1] == cfg.domain_rand.push_interval_s
