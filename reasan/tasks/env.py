@@ -40,7 +40,12 @@ class BatchedEnv(VecEnv, abc.ABC):
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         self._unstable_count = torch.zeros((), dtype=torch.long, device=self.device)
-        self._episode_sums: dict[str, torch.Tensor] = {}
+        self._sum_names: tuple[str, ...] = ()
+        """The reward terms summed over episodes so far: the columns of ``_sums`` (N, terms)."""
+        self._sums = torch.zeros(self.num_envs, 0, device=self.device)
+        self._sum_columns: dict[tuple[str, ...], torch.Tensor] = {}
+        self._weights_key: tuple = ()
+        self._weights = torch.zeros(0, device=self.device)
         self._obs: TensorDict | None = None
 
     @property
@@ -90,12 +95,41 @@ class BatchedEnv(VecEnv, abc.ABC):
     def load_state_dict(self, state: dict) -> None:
         """Restore what ``state_dict`` returned."""
 
-    def _combine_rewards(self, terms: dict[str, tuple[float, torch.Tensor]], terminated: torch.Tensor) -> torch.Tensor:
-        """Weighted sum times step_dt; tasks override to clip or add terms after clipping."""
-        total = torch.zeros(self.num_envs, device=self.device)
-        for weight, value in terms.values():
-            total += weight * value * self.step_dt
-        return total
+    def _combine_rewards(self, terms: dict[str, tuple[float, torch.Tensor]], terminated: torch.Tensor,
+                         weighted: torch.Tensor | None = None) -> torch.Tensor:
+        """Weighted sum times step_dt; tasks override to clip or add terms after clipping. ``weighted``: the terms'
+        weight x value x step_dt, (N, terms) in ``terms``' order (``_weighted``), computed here when not given."""
+        return (self._weighted(terms) if weighted is None else weighted).sum(dim=1)
+
+    def _weighted(self, terms: dict[str, tuple[float, torch.Tensor]]) -> torch.Tensor:
+        """(N, terms): each term's weight x value x step_dt, in ``terms``' order, as one batched product (a few
+        kernels a step rather than a few per term: on CUDA each launch costs host time)."""
+        key = tuple((name, float(weight)) for name, (weight, _) in terms.items())
+        if key != self._weights_key:  # a host-to-device copy, once per set of terms
+            self._weights_key = key
+            self._weights = torch.tensor([w for _, w in key], dtype=torch.float32, device=self.device)
+        values = torch.stack([value.to(torch.float32) for _, value in terms.values()], dim=1)
+        return values * self._weights * self.step_dt
+
+    def _accumulate_episode_sums(self, names: tuple[str, ...], per_step: torch.Tensor) -> None:
+        """Add this step's (N, len(names)) weighted terms to the episode sums; a term seen for the first time gets a
+        zero column (terms may switch on mid-run, e.g. the loco's gait terms)."""
+        if names == self._sum_names:
+            self._sums += per_step
+            return
+        new = tuple(n for n in names if n not in self._sum_names)
+        if new:
+            self._sum_names += new
+            self._sums = torch.cat([self._sums, self._sums.new_zeros(self.num_envs, len(new))], dim=1)
+            self._sum_columns.clear()
+        if names not in self._sum_columns:
+            self._sum_columns[names] = torch.tensor([self._sum_names.index(n) for n in names], device=self.device)
+        self._sums.index_add_(1, self._sum_columns[names], per_step)
+
+    @property
+    def _episode_sums(self) -> dict[str, torch.Tensor]:
+        """Each reward term's sum over the running episodes, (N,) views of one (N, terms) buffer."""
+        return {name: self._sums[:, i] for i, name in enumerate(self._sum_names)}
 
     # -- VecEnv --------------------------------------------------------------------------------------
     def get_observations(self) -> TensorDict:
@@ -122,11 +156,10 @@ class BatchedEnv(VecEnv, abc.ABC):
         terminated, reasons = self._terminations()
         terminated = terminated & ~unstable
         time_outs = (self.episode_length_buf >= self.max_episode_length) | unstable
-        reward = torch.nan_to_num(self._combine_rewards(terms, terminated), nan=0.0, posinf=0.0, neginf=0.0)
+        weighted = self._weighted(terms)
+        reward = torch.nan_to_num(self._combine_rewards(terms, terminated, weighted), nan=0.0, posinf=0.0, neginf=0.0)
         reward.masked_fill_(unstable, 0.0)  # a boolean index would wait for the device
-        for name, (weight, value) in terms.items():
-            per_step = torch.nan_to_num(weight * value * self.step_dt) * ~unstable
-            self._episode_sums[name] = self._episode_sums.get(name, torch.zeros_like(per_step)) + per_step
+        self._accumulate_episode_sums(tuple(terms), torch.nan_to_num(weighted) * ~unstable[:, None])
 
         dones = terminated | time_outs
         log: dict[str, float | torch.Tensor] = {}
@@ -152,9 +185,10 @@ class BatchedEnv(VecEnv, abc.ABC):
 
     def _reset_and_log(self, env_ids: torch.Tensor, log: dict) -> None:
         episode_s = (self.episode_length_buf[env_ids].float() * self.step_dt).clamp(min=self.step_dt)
-        for name, sums in self._episode_sums.items():
-            log[f"/episode_reward/{name}"] = (sums[env_ids] / episode_s).mean()
+        if self._sum_names:
+            per_s = (self._sums[env_ids] / episode_s[:, None]).mean(dim=0)
+            for i, name in enumerate(self._sum_names):
+                log[f"/episode_reward/{name}"] = per_s[i]
         log.update(self._reset_envs(env_ids))  # the task still sees the ended episodes' sums and lengths
-        for sums in self._episode_sums.values():
-            sums.index_fill_(0, env_ids, 0.0)
+        self._sums.index_fill_(0, env_ids, 0.0)
         self.episode_length_buf.index_fill_(0, env_ids, 0)

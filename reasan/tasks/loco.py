@@ -212,18 +212,17 @@ class LocoEnv(BatchedEnv):
     def _terminations(self) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         return self._died, self._died_reasons
 
-    def _combine_rewards(self, terms, terminated) -> torch.Tensor:
+    def _combine_rewards(self, terms, terminated, weighted=None) -> torch.Tensor:
         """The release's rule: the sum is clipped at zero, then the termination penalty is added."""
-        total = torch.zeros(self.num_envs, device=self.device)
-        for name, (weight, value) in terms.items():
-            if name != "termination":
-                total += weight * value * self.step_dt
+        weighted = self._weighted(terms) if weighted is None else weighted
+        if "termination" not in terms:
+            total = weighted.sum(dim=1)
+            return total.clamp(min=0.0) if self.cfg.clip_reward_at_zero else total
+        last = list(terms).index("termination")
+        others = torch.cat([weighted[:, :last], weighted[:, last + 1:]], dim=1).sum(dim=1)
         if self.cfg.clip_reward_at_zero:
-            total = total.clamp(min=0.0)
-        if "termination" in terms:
-            weight, value = terms["termination"]
-            total += weight * value * self.step_dt
-        return total
+            others = others.clamp(min=0.0)
+        return others + weighted[:, last]
 
     # -- resets and events ---------------------------------------------------------------------------
     def _reset_envs(self, env_ids: torch.Tensor) -> dict[str, float | torch.Tensor]:

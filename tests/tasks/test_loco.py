@@ -356,3 +356,20 @@ def test_only_due_envs_take_a_new_command_and_a_push(make_loco_cfg):
     assert env.sim.qvel[1, 0:2].abs().max() <= cfg.domain_rand.push_vel_m_s
     assert torch.equal(env.sim.qvel[:, 2:], qvel[:, 2:])
     assert env.push_time_left_s[1] == cfg.domain_rand.push_interval_s
+
+
+def test_episode_sums_follow_terms_that_switch_on_and_off(clean_env):
+    env = clean_env
+    env.reset()
+    one = torch.ones(4, 1)
+    env._accumulate_episode_sums(("alive",), one)
+    env._accumulate_episode_sums(("alive", "trot"), torch.cat([one, 2 * one], dim=1))
+    env._accumulate_episode_sums(("trot",), 3 * one)  # "alive" off for a step: its sum stays
+    sums = env._episode_sums
+    torch.testing.assert_close(sums["alive"], torch.full((4,), 2.0))
+    torch.testing.assert_close(sums["trot"], torch.full((4,), 5.0))
+    log = {}
+    env.episode_length_buf.fill_(50)  # 1 s at 50 Hz
+    env._reset_and_log(torch.tensor([1, 2]), log)
+    assert float(log["/episode_reward/trot"]) == pytest.approx(5.0)
+    assert env._episode_sums["trot"].tolist() == [5.0, 0.0, 0.0, 5.0]
