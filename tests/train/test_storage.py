@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import collections
 
 import pytest
 import torch
 from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
-from torch.utils._python_dispatch import TorchDispatchMode
 
 from reasan.train.storage import TrajectoryStorage
+from tests.host_reads import ScalarReads
 
 STEPS, ENVS, ACTIONS, HIDDEN = 6, 7, 3, 5
 
@@ -57,23 +56,6 @@ def test_the_batches_are_rsl_rls(hidden_states, mini_batches):
     for a, b in zip(ours, theirs):
         for name in fields:
             assert_same(getattr(a, name), getattr(b, name))
-
-
-class ScalarReads(TorchDispatchMode):
-    """Counts the operations that read a device value back to the host (a sync on CUDA)."""
-
-    READS = ("aten.nonzero.default", "aten._local_scalar_dense.default", "aten.is_nonzero.default")
-
-    def __init__(self):
-        super().__init__()
-        self.counts = collections.Counter()
-
-    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
-        boolean_index = str(func).startswith("aten.index.Tensor") and any(
-            i is not None and i.dtype == torch.bool for i in args[1])
-        if str(func) in self.READS or boolean_index:
-            self.counts[str(func)] += 1
-        return func(*args, **(kwargs or {}))
 
 
 def reads(generator) -> int:
