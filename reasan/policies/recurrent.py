@@ -58,6 +58,7 @@ class TrajectoryRNNModel(RNNModel):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         old = self.rnn.rnn
-        self.rnn = TrajectoryRNN(old.input_size, old.hidden_size, old.num_layers,
-                                 "gru" if isinstance(old, torch.nn.GRU) else "lstm")
-        self.rnn.rnn.load_state_dict(old.state_dict())  # keep the initialisation the seed gave
+        with torch.random.fork_rng(devices=[]):  # the seed's stream stays rsl-rl's: later modules initialise alike
+            self.rnn = TrajectoryRNN(old.input_size, old.hidden_size, old.num_layers,
+                                     "gru" if isinstance(old, torch.nn.GRU) else "lstm")
+        self.rnn.rnn.load_state_dict(old.state_dict())

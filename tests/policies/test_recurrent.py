@@ -34,13 +34,16 @@ def test_gradients_flow_back_through_the_rows():
     assert torch.equal(padded.grad, batch.masks.as_subclass(torch.Tensor)[..., None].expand_as(padded).float())
 
 
-def test_the_model_has_rsl_rls_state_dict():
+def test_the_model_has_rsl_rls_state_dict_and_random_stream():
     obs = TensorDict({"actor": torch.zeros(3, 4)}, batch_size=[3])
     groups = {"actor": ["actor"]}
     torch.manual_seed(1)
     ours = TrajectoryRNNModel(obs, groups, "actor", 2, hidden_dims=[8], rnn_hidden_dim=6)
+    after_ours = torch.rand(3)
     torch.manual_seed(1)
     theirs = RNNModel(obs, groups, "actor", 2, hidden_dims=[8], rnn_hidden_dim=6)
+    after_theirs = torch.rand(3)
     assert ours.state_dict().keys() == theirs.state_dict().keys()
     for key, value in theirs.state_dict().items():
         assert torch.equal(ours.state_dict()[key], value), key  # same seed, same initial weights
+    assert torch.equal(after_ours, after_theirs)  # and the seed's stream goes on as after rsl-rl's model
