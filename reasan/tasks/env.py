@@ -126,10 +126,9 @@ class BatchedEnv(VecEnv, abc.ABC):
             self._sum_columns[names] = torch.tensor([self._sum_names.index(n) for n in names], device=self.device)
         self._sums.index_add_(1, self._sum_columns[names], per_step)
 
-    @property
-    def _episode_sums(self) -> dict[str, torch.Tensor]:
-        """Each reward term's sum over the running episodes, (N,) views of one (N, terms) buffer."""
-        return {name: self._sums[:, i] for i, name in enumerate(self._sum_names)}
+    def episode_sum(self, name: str) -> torch.Tensor:
+        """Reward term ``name``'s sum over each running episode, (N,) (a view of one (N, terms) buffer)."""
+        return self._sums[:, self._sum_names.index(name)]
 
     # -- VecEnv --------------------------------------------------------------------------------------
     def get_observations(self) -> TensorDict:

@@ -294,14 +294,14 @@ class LocoEnv(BatchedEnv):
         cc, w = self.cfg.command_curriculum, self.cfg.rewards
         log = {"/curriculum/lin_range_fraction": self.lin_range_fraction,
                "/curriculum/yaw_range_fraction": self.yaw_range_fraction}
-        if not cc.enabled or self._curriculum_wait_s > 0.0 or "track_lin_vel_xy_exp" not in self._episode_sums \
+        if not cc.enabled or self._curriculum_wait_s > 0.0 or "track_lin_vel_xy_exp" not in self._sum_names \
                 or (self.lin_range_fraction, self.yaw_range_fraction) == (1.0, 1.0):  # grown: no host reads
             return log
         env_ids = env_ids[self.episode_length_buf[env_ids] >= cc.min_episode_fraction * self.max_episode_length]
         if env_ids.numel() == 0:
             return log
         episode_s = (self.episode_length_buf[env_ids].float() * self.step_dt).clamp(min=self.step_dt)
-        per_s = lambda name: float((self._episode_sums[name][env_ids] / episode_s).mean())  # noqa: E731
+        per_s = lambda name: float((self.episode_sum(name)[env_ids] / episode_s).mean())  # noqa: E731
         lin, yaw = self.lin_range_fraction, self.yaw_range_fraction
         if w.track_lin_vel_xy_exp > 0.0:
             self.lin_range_fraction = next_range_fraction(lin, per_s("track_lin_vel_xy_exp") / w.track_lin_vel_xy_exp,

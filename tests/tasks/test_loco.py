@@ -304,7 +304,7 @@ def test_curriculum_state_round_trip(make_loco_cfg):
     assert other.levels.tolist() == [1, 2, 3, 4] and other.gait_terms_on
     # gait terms join the reward once switched on
     other.step(torch.zeros(4, 12))
-    assert {"feet_air_time", "feet_height", "feet_slip", "feet_clearance"} <= set(other._episode_sums)
+    assert {"feet_air_time", "feet_height", "feet_slip", "feet_clearance"} <= set(other._sum_names)
 
 
 def test_stage2_cfg_and_registry():
@@ -365,11 +365,10 @@ def test_episode_sums_follow_terms_that_switch_on_and_off(clean_env):
     env._accumulate_episode_sums(("alive",), one)
     env._accumulate_episode_sums(("alive", "trot"), torch.cat([one, 2 * one], dim=1))
     env._accumulate_episode_sums(("trot",), 3 * one)  # "alive" off for a step: its sum stays
-    sums = env._episode_sums
-    torch.testing.assert_close(sums["alive"], torch.full((4,), 2.0))
-    torch.testing.assert_close(sums["trot"], torch.full((4,), 5.0))
+    torch.testing.assert_close(env.episode_sum("alive"), torch.full((4,), 2.0))
+    torch.testing.assert_close(env.episode_sum("trot"), torch.full((4,), 5.0))
     log = {}
     env.episode_length_buf.fill_(50)  # 1 s at 50 Hz
     env._reset_and_log(torch.tensor([1, 2]), log)
     assert float(log["/episode_reward/trot"]) == pytest.approx(5.0)
-    assert env._episode_sums["trot"].tolist() == [5.0, 0.0, 0.0, 5.0]
+    assert env.episode_sum("trot").tolist() == [5.0, 0.0, 0.0, 5.0]
