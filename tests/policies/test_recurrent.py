@@ -9,8 +9,8 @@ from rsl_rl.utils import unpad_trajectories
 from tensordict import TensorDict
 
 from reasan.policies.recurrent import TrajectoryMasks, TrajectoryRNNModel, unpad
-from tests.host_reads import ScalarReads
-from tests.train.test_storage import ENVS, STEPS, filled_storage
+from host_reads import ScalarReads
+from filled_storage import ENVS, STEPS, filled_storage
 
 
 @pytest.mark.parametrize("mini_batches", [1, 3, ENVS])

@@ -16,7 +16,7 @@ from reasan.tasks.loco import CRITIC_OBS_DIM, LocoEnv
 from reasan.tasks.loco_cfg import LocoEnvCfg, loco_stage2_cfg
 from reasan.tasks.registry import TASKS, get_task
 from reasan.errors import ReasanError
-from tests.host_reads import ScalarReads
+from host_reads import ScalarReads
 
 DT = go2.POLICY_DT_S
 

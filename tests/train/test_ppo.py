@@ -11,7 +11,7 @@ from reasan.errors import ReasanError
 from reasan.policies.recurrent import TrajectoryRNNModel
 from reasan.train.ppo import SyncFreePPO
 from reasan.train.storage import TrajectoryStorage
-from tests.host_reads import ScalarReads
+from host_reads import ScalarReads
 
 ENVS, STEPS, ACTIONS = 6, 8, 2
 GROUPS = {"actor": ["actor"], "critic": ["critic"]}
