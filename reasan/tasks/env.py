@@ -169,9 +169,11 @@ class BatchedEnv(VecEnv, abc.ABC):
                 extras["final_obs"] = self._observations()[env_ids]
             # log values stay 0-d device tensors: the trainer reads them all at once when the iteration ends
             ended = max(int(env_ids.numel()), 1)
-            for name, flag in reasons.items():
-                log[f"/termination/{name}"] = (flag & terminated)[env_ids].float().sum() / ended
-            log["/termination/time_out"] = (time_outs & ~unstable)[env_ids].float().sum() / ended
+            names = [*reasons, "time_out"]
+            flags = torch.stack([*(flag & terminated for flag in reasons.values()), time_outs & ~unstable], dim=1)
+            shares = flags[env_ids].float().sum(dim=0) / ended
+            for i, name in enumerate(names):
+                log[f"/termination/{name}"] = shares[i]
             with record_function("reasan.env.resets"):
                 self._reset_and_log(env_ids, log)
         self._unstable_count = self._unstable_count + unstable.sum()  # a new tensor: earlier logs keep their value
