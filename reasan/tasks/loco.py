@@ -320,23 +320,25 @@ class LocoEnv(BatchedEnv):
                 scale_range(c.lin_vel_y_range_m_s, self.lin_range_fraction),
                 scale_range(c.ang_vel_z_range_rad_s, self.yaw_range_fraction))
 
-    def _resample_commands(self, env_ids: torch.Tensor) -> None:
+    def _draw_commands(self, n: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """``n`` fresh commands (n, 3) from the current ranges and their hold times (n,) s."""
         c = self.cfg.commands
-        self.commands[env_ids] = sample_velocity_commands(int(env_ids.numel()), self.command_ranges(), c.keep_prob,
-                                                          self.generator, self.device, c.standing_prob)
-        self.command_time_left_s[env_ids] = self._rand(*c.resample_interval_s, (int(env_ids.numel()),))
+        commands = sample_velocity_commands(n, self.command_ranges(), c.keep_prob, self.generator, self.device,
+                                            c.standing_prob)
+        return commands, self._rand(*c.resample_interval_s, (n,))
+
+    def _resample_commands(self, env_ids: torch.Tensor) -> None:
+        self.commands[env_ids], self.command_time_left_s[env_ids] = self._draw_commands(int(env_ids.numel()))
 
     def _step_events(self) -> None:
         # every env draws a fresh command and push at every step and the due ones take them: the indices of the due
         # envs would be a host sync per event per step on CUDA
-        n, c = self.num_envs, self.cfg.commands
+        n = self.num_envs
         self._curriculum_wait_s -= self.step_dt
         self.command_time_left_s -= self.step_dt
         due = self.command_time_left_s <= 0.0
-        fresh = sample_velocity_commands(n, self.command_ranges(), c.keep_prob, self.generator, self.device,
-                                         c.standing_prob)
+        fresh, intervals_s = self._draw_commands(n)
         self.commands.copy_(torch.where(due[:, None], fresh, self.commands))
-        intervals_s = self._rand(*c.resample_interval_s, (n,))
         self.command_time_left_s.copy_(torch.where(due, intervals_s, self.command_time_left_s))
         dr = self.cfg.domain_rand
         if not dr.enabled or dr.push_vel_m_s <= 0.0:
